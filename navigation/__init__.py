@@ -1,0 +1,1 @@
+"""Occupancy mapping, OMPL planning, path following and exploration on grids and poses."""

@@ -1,0 +1,1 @@
+"""PyBullet apartments and the simulated robot. Imports nothing from falh or scenarios."""

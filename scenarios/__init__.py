@@ -1,0 +1,1 @@
+"""Composes world, robot, FALH and navigation into scenarios, evaluation and the CLI."""
