@@ -1,0 +1,221 @@
+"""Log-odds occupancy mapping from LiDAR scans and depth-camera points at the estimated pose.
+
+Two layers: the LiDAR layer (one plane, rays clear what they pass) and a low-obstacle layer fed
+only by depth points, because the LiDAR plane passes over chair seats and between table legs and
+would otherwise erase what the camera saw. A cell is occupied if either layer says so.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from navigation.errors import NavigationError
+from navigation.grid import FREE, OCCUPIED, UNKNOWN, CostGrid, build_cost_grid, densify
+from navigation.types import DepthPoints, Pose2D, Scan, as_pose
+
+
+@dataclass(frozen=True)
+class OccupancyConfig:
+    resolution: float = 0.05
+    initial_half_size_m: float = 3.0     # grid starts as a square around the first pose
+    grow_chunk_m: float = 2.0            # extra margin added whenever data falls outside
+    max_size_m: float = 200.0            # refuse to grow beyond (a runaway pose estimate)
+    l_hit: float = 0.85
+    l_miss: float = -0.4
+    l_min: float = -2.0
+    l_max: float = 3.5
+    occupied_above: float = 0.5          # log-odds > this -> occupied
+    free_below: float = -0.3             # log-odds < this -> free (one clear observation)
+    max_ray_range_m: float = 8.0         # hits beyond are used as free space only
+    clear_on_no_return: bool = True      # a NaN ray means nothing up to Scan.range_max
+    ray_step_fraction: float = 0.5       # sample rays every fraction * resolution
+    robot_radius_m: float = 0.225
+    inflation_margin_m: float = 0.05
+    low_obstacle_z_min_m: float = 0.03   # depth points between these heights are obstacles
+    low_obstacle_z_max_m: float = 1.0    # the robot's height
+    floor_z_max_m: float = 0.02          # depth points below are floor: clears the low layer
+    depth_max_range_m: float = 3.5
+
+    def __post_init__(self) -> None:
+        if not self.resolution > 0:
+            raise NavigationError(f"OccupancyConfig.resolution must be > 0, got {self.resolution}")
+        if not self.l_hit > 0 > self.l_miss:
+            raise NavigationError("OccupancyConfig needs l_hit > 0 > l_miss")
+
+    @property
+    def inflation_radius_m(self) -> float:
+        return self.robot_radius_m + self.inflation_margin_m
+
+
+class OccupancyMap:
+    """Growing log-odds grid; `cost_grid()` gives the inflated snapshot planners use."""
+
+    def __init__(self, config: OccupancyConfig | None = None, center_xy=(0.0, 0.0)) -> None:
+        self.config = config or OccupancyConfig()
+        res = self.config.resolution
+        half = self.config.initial_half_size_m
+        cx, cy = (float(v) for v in center_xy)
+        if not (math.isfinite(cx) and math.isfinite(cy)):
+            raise NavigationError(f"OccupancyMap center_xy must be finite, got {center_xy!r}")
+        self.origin_xy = (math.floor((cx - half) / res) * res, math.floor((cy - half) / res) * res)
+        n = int(math.ceil(2 * half / res))
+        self.lidar = np.zeros((n, n), dtype=np.float32)
+        self.low = np.zeros((n, n), dtype=np.float32)
+        self.version = 0
+        self._cached: CostGrid | None = None
+        self._cached_version = -1
+
+    # ---------------------------------------------------------------- geometry
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.lidar.shape
+
+    def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = self.config.resolution
+        ix = np.floor((xy[:, 0] - self.origin_xy[0]) / res).astype(np.int64)
+        iy = np.floor((xy[:, 1] - self.origin_xy[1]) / res).astype(np.int64)
+        return iy, ix
+
+    def ensure_contains(self, xy: np.ndarray) -> None:
+        """Grow the arrays (keeping cell alignment) so that every point lies inside."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        if len(xy) == 0:
+            return
+        res, chunk = self.config.resolution, self.config.grow_chunk_m
+        ny, nx = self.shape
+        x0, y0 = self.origin_xy
+        lo = xy.min(axis=0)
+        hi = xy.max(axis=0)
+        pad_left = int(math.ceil((x0 - lo[0] + chunk) / res)) if lo[0] < x0 else 0
+        pad_bottom = int(math.ceil((y0 - lo[1] + chunk) / res)) if lo[1] < y0 else 0
+        pad_right = int(math.ceil((hi[0] - (x0 + nx * res) + chunk) / res)) if hi[0] >= x0 + nx * res else 0
+        pad_top = int(math.ceil((hi[1] - (y0 + ny * res) + chunk) / res)) if hi[1] >= y0 + ny * res else 0
+        if not (pad_left or pad_bottom or pad_right or pad_top):
+            return
+        new_w = (nx + pad_left + pad_right) * res
+        new_h = (ny + pad_bottom + pad_top) * res
+        if max(new_w, new_h) > self.config.max_size_m:
+            raise NavigationError(
+                f"occupancy map would grow to {new_w:.0f} x {new_h:.0f} m (max_size_m "
+                f"{self.config.max_size_m}): data at ({lo[0]:.1f}, {lo[1]:.1f})..({hi[0]:.1f}, {hi[1]:.1f}); "
+                "is the pose estimate diverging?")
+        pad = ((pad_bottom, pad_top), (pad_left, pad_right))
+        self.lidar = np.pad(self.lidar, pad)
+        self.low = np.pad(self.low, pad)
+        self.origin_xy = (x0 - pad_left * res, y0 - pad_bottom * res)
+        self.version += 1
+
+    # ---------------------------------------------------------------- updates
+    def _apply(self, layer: np.ndarray, free_idx: np.ndarray, hit_idx: np.ndarray) -> None:
+        """One miss per cell passed and one hit per cell hit per sweep; hits win over passes."""
+        cfg = self.config
+        flat = layer.reshape(-1)
+        free_idx = np.setdiff1d(np.unique(free_idx), hit_idx, assume_unique=False)
+        hit_idx = np.unique(hit_idx)
+        flat[free_idx] = np.maximum(flat[free_idx] + cfg.l_miss, cfg.l_min)
+        flat[hit_idx] = np.minimum(flat[hit_idx] + cfg.l_hit, cfg.l_max)
+        self.version += 1
+
+    def integrate_scan(self, scan: Scan, base_pose) -> None:
+        """Ray-cast one sweep taken at `base_pose` (the estimated map pose of base_link)."""
+        cfg = self.config
+        base_pose = as_pose(base_pose, "base_pose")
+        lidar_pose = base_pose.compose(scan.lidar_in_base)
+        ranges = scan.ranges
+        has_return = np.isfinite(ranges) & (ranges <= cfg.max_ray_range_m)
+        free_len = np.where(has_return, ranges, np.nan)
+        if cfg.clear_on_no_return:
+            free_len = np.where(np.isnan(ranges), min(scan.range_max, cfg.max_ray_range_m), free_len)
+        free_len = np.where(np.isfinite(ranges) & ~has_return, cfg.max_ray_range_m, free_len)
+        use = np.isfinite(free_len)
+        theta = lidar_pose.yaw + scan.angles
+        direction = np.stack([np.cos(theta), np.sin(theta)], axis=1)
+        origin = lidar_pose.xy
+        hits = origin + direction[has_return] * ranges[has_return, None]
+        free_len_used = free_len[use]
+        far_ends = origin + direction[use] * free_len_used[:, None]
+        self.ensure_contains(np.vstack([origin[None], hits, far_ends,
+                                        base_pose.xy + cfg.robot_radius_m, base_pose.xy - cfg.robot_radius_m]))
+        step = cfg.ray_step_fraction * cfg.resolution
+        if free_len_used.size:
+            t = np.arange(0.0, float(free_len_used.max()), step)
+            mask = t[None, :] < free_len_used[:, None] - 0.5 * step
+            pts = origin + direction[use][:, None, :] * t[None, :, None]
+            free_idx = self._flat(pts[mask])
+        else:
+            free_idx = np.empty(0, dtype=np.int64)
+        self._apply(self.lidar, free_idx, self._flat(hits))
+        self._clear_footprint(base_pose)
+
+    def _clear_footprint(self, base_pose: Pose2D) -> None:
+        """The robot stands on these cells, so nothing can be there (the LiDAR cannot see them)."""
+        cfg = self.config
+        r = cfg.robot_radius_m
+        g = np.arange(-r, r + 1e-9, cfg.resolution / 2)
+        gx, gy = np.meshgrid(g, g)
+        inside = gx ** 2 + gy ** 2 <= r * r
+        pts = base_pose.xy + np.stack([gx[inside], gy[inside]], axis=1)
+        idx = np.unique(self._flat(pts))
+        for layer in (self.lidar, self.low):
+            flat = layer.reshape(-1)
+            flat[idx] = np.minimum(flat[idx], cfg.free_below - 1e-3)
+        self.version += 1
+
+    def integrate_depth(self, depth: DepthPoints) -> None:
+        """Low obstacles from depth: points between floor+z_min and robot height are hits;
+        floor points clear the low layer (so a removed chair disappears again)."""
+        cfg = self.config
+        pts = depth.points_world
+        planar = np.linalg.norm(pts[:, :2] - depth.camera_xyz[:2], axis=1)
+        pts = pts[planar <= cfg.depth_max_range_m]
+        z = pts[:, 2]
+        obstacle = pts[(z >= cfg.low_obstacle_z_min_m) & (z <= cfg.low_obstacle_z_max_m), :2]
+        floor = pts[z <= cfg.floor_z_max_m, :2]
+        self.ensure_contains(np.vstack([obstacle, floor, depth.camera_xyz[None, :2]]))
+        self._apply(self.low, self._flat(floor), self._flat(obstacle))
+
+    def _flat(self, xy: np.ndarray) -> np.ndarray:
+        iy, ix = self._cells(np.asarray(xy, dtype=float).reshape(-1, 2))
+        return iy * self.shape[1] + ix
+
+    # ---------------------------------------------------------------- outputs
+    def state(self) -> np.ndarray:
+        """UNKNOWN / FREE / OCCUPIED per cell (int8)."""
+        cfg = self.config
+        occ = (self.lidar > cfg.occupied_above) | (self.low > cfg.occupied_above)
+        free = (self.lidar < cfg.free_below) | (self.low < cfg.free_below)
+        out = np.full(self.shape, UNKNOWN, dtype=np.int8)
+        out[free] = FREE
+        out[occ] = OCCUPIED
+        return out
+
+    def cost_grid(self) -> CostGrid:
+        """Inflated snapshot (cached until the next update)."""
+        if self._cached_version != self.version:
+            self._cached = build_cost_grid(self.state(), self.origin_xy, self.config.resolution,
+                                           self.config.inflation_radius_m, unknown_blocks=True)
+            self._cached_version = self.version
+        return self._cached
+
+    def known_free_area_m2(self) -> float:
+        return float(np.count_nonzero(self.state() == FREE)) * self.config.resolution ** 2
+
+
+def render_map_rgb(grid: CostGrid, path_xy: np.ndarray | None = None,
+                   robot_xy: np.ndarray | None = None) -> np.ndarray:
+    """RGB image of a grid, row 0 at the top = max y (unknown grey, free white, occupied black,
+    inflation light red, path blue, robot green)."""
+    img = np.full(grid.shape + (3,), 128, dtype=np.uint8)
+    img[grid.state == FREE] = (255, 255, 255)
+    img[(grid.state == FREE) & grid.blocked] = (255, 200, 200)
+    img[grid.state == OCCUPIED] = (0, 0, 0)
+    for pts, colour in ((path_xy, (30, 60, 220)), (robot_xy, (0, 170, 0))):
+        if pts is None:
+            continue
+        pts = densify(np.asarray(pts, dtype=float).reshape(-1, 2), grid.resolution / 2)
+        iy, ix = grid.world_to_cell(pts)
+        ok = grid.inside(iy, ix)
+        img[iy[ok], ix[ok]] = colour
+    return img[::-1].copy()

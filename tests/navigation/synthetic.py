@@ -1,0 +1,78 @@
+"""A tiny synthetic world for closed-loop navigation tests: a boolean obstacle grid, an exact
+grid ray caster standing in for the LiDAR, and a kinematic unicycle standing in for the base."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from navigation.grid import FREE, OCCUPIED, build_cost_grid
+from navigation.types import Pose2D, Scan
+
+RES = 0.05
+
+
+@dataclass
+class World:
+    """occupied[iy, ix] True = wall/furniture; origin at (0, 0)."""
+
+    occupied: np.ndarray
+    resolution: float = RES
+
+    @classmethod
+    def empty(cls, width_m: float, height_m: float) -> "World":
+        nx, ny = int(round(width_m / RES)), int(round(height_m / RES))
+        occ = np.zeros((ny, nx), dtype=bool)
+        occ[0, :] = occ[-1, :] = occ[:, 0] = occ[:, -1] = True
+        return cls(occ)
+
+    def box(self, xmin, ymin, xmax, ymax, value=True) -> "World":
+        r = self.resolution
+        self.occupied[int(round(ymin / r)):int(round(ymax / r)), int(round(xmin / r)):int(round(xmax / r))] = value
+        return self
+
+    def occupied_at(self, xy: np.ndarray) -> np.ndarray:
+        ix = np.floor(xy[..., 0] / self.resolution).astype(int)
+        iy = np.floor(xy[..., 1] / self.resolution).astype(int)
+        ny, nx = self.occupied.shape
+        inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        out = np.ones(ix.shape, dtype=bool)
+        out[inside] = self.occupied[iy[inside], ix[inside]]
+        return out
+
+    def scan(self, pose: Pose2D, n_rays: int = 180, range_max: float = 6.0) -> Scan:
+        angles = np.linspace(-math.pi, math.pi, n_rays, endpoint=False)
+        t = np.arange(0.0, range_max, self.resolution / 4)
+        theta = pose.yaw + angles
+        pts = pose.xy + np.stack([np.cos(theta), np.sin(theta)], 1)[:, None, :] * t[None, :, None]
+        hit = self.occupied_at(pts)
+        first = np.argmax(hit, axis=1)
+        ranges = np.where(hit.any(axis=1), t[first], np.nan)
+        return Scan(angles=angles, ranges=ranges, range_max=range_max, stamp=0.0)
+
+    def truth_cost_grid(self, inflation: float = 0.275):
+        state = np.where(self.occupied, OCCUPIED, FREE).astype(np.int8)
+        return build_cost_grid(state, (0.0, 0.0), self.resolution, inflation)
+
+    def collides(self, pose: Pose2D, radius: float = 0.225) -> bool:
+        a = np.linspace(0, 2 * math.pi, 32, endpoint=False)
+        ring = pose.xy + radius * np.stack([np.cos(a), np.sin(a)], 1)
+        return bool(self.occupied_at(ring).any() or self.occupied_at(pose.xy[None]).any())
+
+
+@dataclass
+class Unicycle:
+    pose: Pose2D
+    v_max: float = 0.6
+    w_max: float = 2.0
+    trace: list = field(default_factory=list)
+
+    def step(self, v: float, w: float, dt: float) -> Pose2D:
+        v = float(np.clip(v, -self.v_max, self.v_max))
+        w = float(np.clip(w, -self.w_max, self.w_max))
+        p = self.pose
+        yaw = p.yaw + 0.5 * w * dt
+        self.pose = Pose2D(p.x + v * dt * math.cos(yaw), p.y + v * dt * math.sin(yaw), p.yaw + w * dt)
+        self.trace.append(self.pose)
+        return self.pose
