@@ -130,9 +130,10 @@ def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_r
 
 
 def free_components(grid: CostGrid) -> np.ndarray:
-    """Labels of 8-connected components of unblocked cells (0 = blocked): the O(cells) test of
-    whether two cells can be joined at all, done before any sampling-based planner runs."""
-    labels, _ = ndimage.label(~grid.blocked, structure=np.ones((3, 3), dtype=bool))
+    """Labels of 4-connected components of unblocked cells (0 = blocked): the O(cells) test of
+    whether two cells can be joined at all, done before any sampling-based planner runs.
+    4-connected because a continuous path cannot squeeze between two diagonal blocked cells."""
+    labels, _ = ndimage.label(~grid.blocked)
     return labels
 
 

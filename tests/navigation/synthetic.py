@@ -76,3 +76,26 @@ class Unicycle:
         self.pose = Pose2D(p.x + v * dt * math.cos(yaw), p.y + v * dt * math.sin(yaw), p.yaw + w * dt)
         self.trace.append(self.pose)
         return self.pose
+
+
+def apartment(seed: int, width_m: float = 9.0, height_m: float = 7.0) -> World:
+    """A few rooms split by walls with 0.9 m doorways plus random furniture blocks."""
+    rng = np.random.default_rng(seed)
+    w = World.empty(width_m, height_m)
+    split_x = rng.uniform(0.4, 0.6) * width_m
+    split_y = rng.uniform(0.4, 0.6) * height_m
+    w.box(split_x, 0, split_x + 0.1, height_m)
+    w.box(0, split_y, split_x, split_y + 0.1)
+    w.box(split_x, split_y + 0.5, width_m, split_y + 0.6)
+    # doorways
+    for y in (rng.uniform(0.8, split_y - 1.0), rng.uniform(split_y + 1.0, height_m - 1.0)):
+        w.box(split_x, y, split_x + 0.1, y + 0.9, value=False)
+    dx = rng.uniform(0.5, split_x - 1.5)
+    w.box(dx, split_y, dx + 0.9, split_y + 0.1, value=False)
+    dx = rng.uniform(split_x + 0.5, width_m - 1.5)
+    w.box(dx, split_y + 0.5, dx + 0.9, split_y + 0.6, value=False)
+    for _ in range(7):
+        bw, bh = rng.uniform(0.3, 1.2, size=2)
+        x, y = rng.uniform(0.3, width_m - 1.5), rng.uniform(0.3, height_m - 1.5)
+        w.box(x, y, x + bw, y + bh)
+    return w

@@ -1,0 +1,245 @@
+"""OMPL path planning in R^2 over the inflated cost grid.
+
+The robot is round and turns in place, so the planner works on the centre point only; heading is
+the follower's job. A grid reachability test runs first so that unreachable goals return
+"unreachable" in milliseconds instead of burning the planner's time budget.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from navigation.errors import NavigationError
+from navigation.grid import OCCUPIED, UNKNOWN, CostGrid, densify, free_components, nearest_unblocked_cell, polyline_length
+
+
+# Planner name -> class name in ompl.geometric. Strings only: OMPL objects at module level leak.
+PLANNERS = {
+    "rrt_connect": "RRTConnect",
+    "rrt": "RRT",
+    "prm": "PRM",
+    "prm_star": "PRMstar",
+    "rrt_star": "RRTstar",
+    "informed_rrt_star": "InformedRRTstar",
+    "bit_star": "BITstar",
+    "aorrtc": "AORRTC",
+    "kpiece": "KPIECE1",
+    "bkpiece": "BKPIECE1",
+    "fmt": "FMT",
+}
+# Planners that keep improving until the budget ends; for them the budget is the planning time.
+OPTIMIZING = frozenset({"prm_star", "rrt_star", "informed_rrt_star", "bit_star", "aorrtc", "fmt"})
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    planner: str = "rrt_connect"
+    time_budget_s: float = 0.2          # whole plan() call, pre-check and simplification included
+    simplify: bool = True               # OMPL shortcutting + B-spline smoothing
+    restarts: int = 3                   # non-optimizing planners: best of this many solutions
+    restart_budget_fraction: float = 0.25  # ...started while less than this share of the budget is used
+    range_m: float = 0.0                # planner step; 0 = OMPL's default
+    check_step_fraction: float = 0.5    # motion checks every fraction * cell size
+
+    def __post_init__(self) -> None:
+        if self.planner not in PLANNERS:
+            raise NavigationError(f"unknown planner {self.planner!r}; valid: {', '.join(PLANNERS)}")
+        if not (self.time_budget_s > 0 and math.isfinite(self.time_budget_s)):
+            raise NavigationError(f"PlannerConfig.time_budget_s must be > 0, got {self.time_budget_s}")
+        if self.restarts < 1:
+            raise NavigationError(f"PlannerConfig.restarts must be >= 1, got {self.restarts}")
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """status: "ok" | "unreachable" (no free connection exists on this grid) | "start_blocked"
+    (the start lies in an inflated obstacle; `escape_xy` is the nearest free point) | "timeout"
+    (a connection exists but none was found within the budget)."""
+
+    status: str
+    path: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    length_m: float = math.inf
+    plan_ms: float = 0.0
+    reason: str = ""
+    planner: str = ""
+    escape_xy: np.ndarray | None = None
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+def goal_problem(grid: CostGrid, x: float, y: float) -> str | None:
+    """Why (x, y) cannot be a goal on this grid, or None; one sentence naming the reason."""
+    if not (math.isfinite(x) and math.isfinite(y)):
+        return f"goal ({x}, {y}) is not a finite position"
+    xmin, ymin, xmax, ymax = grid.extent
+    if not grid.contains_xy(x, y):
+        return (f"goal ({x:.2f}, {y:.2f}) is outside the map "
+                f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}] m")
+    cell = grid.world_to_cell(np.array([x, y]))
+    if grid.state[cell] == UNKNOWN:
+        return f"goal ({x:.2f}, {y:.2f}) lies in unmapped space"
+    if grid.state[cell] == OCCUPIED or grid.blocked[cell]:
+        return (f"goal ({x:.2f}, {y:.2f}) is inside an obstacle: clearance "
+                f"{float(grid.clearance_m[cell]):.2f} m is less than the robot needs")
+    return None
+
+
+class Planner:
+    """Plans on a CostGrid; holds OMPL objects only during a call."""
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self._labels_for: CostGrid | None = None
+        self._labels: np.ndarray | None = None
+
+    def components(self, grid: CostGrid) -> np.ndarray:
+        """Connected free components of `grid` (cached for the last grid seen)."""
+        if self._labels_for is not grid:
+            self._labels = free_components(grid)
+            self._labels_for = grid
+        return self._labels
+
+    def reachable(self, grid: CostGrid, start_xy, goal_xy) -> bool:
+        labels = self.components(grid)
+        a = grid.world_to_cell(np.asarray(start_xy, dtype=float))
+        b = grid.world_to_cell(np.asarray(goal_xy, dtype=float))
+        if not (grid.inside(*a) and grid.inside(*b)):
+            return False
+        return bool(labels[a] != 0 and labels[a] == labels[b])
+
+    def plan(self, grid: CostGrid, start_xy, goal_xy) -> PlanResult:
+        """Raises NavigationError for requests that are wrong rather than hard (NaN, goal outside
+        the map or inside an obstacle); every other outcome is a PlanResult status."""
+        t0 = time.perf_counter()
+        cfg = self.config
+        sx, sy = _finite_xy(start_xy, "start")
+        gx, gy = _finite_xy(goal_xy, "goal")
+        if not grid.contains_xy(sx, sy):
+            xmin, ymin, xmax, ymax = grid.extent
+            raise NavigationError(f"start ({sx:.2f}, {sy:.2f}) is outside the map "
+                                  f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}] m")
+        problem = goal_problem(grid, gx, gy)
+        if problem:
+            raise NavigationError(problem)
+
+        def done(status: str, **kw) -> PlanResult:
+            return PlanResult(status=status, plan_ms=(time.perf_counter() - t0) * 1e3, planner=cfg.planner, **kw)
+
+        start_cell = grid.world_to_cell(np.array([sx, sy]))
+        if grid.blocked[start_cell]:
+            escape = nearest_unblocked_cell(grid, start_cell)
+            return done("start_blocked", escape_xy=None if escape is None else grid.cell_to_world(*escape),
+                        reason=f"start ({sx:.2f}, {sy:.2f}) lies inside an inflated obstacle")
+        if not self.reachable(grid, (sx, sy), (gx, gy)):
+            return done("unreachable", reason=f"no free connection from ({sx:.2f}, {sy:.2f}) "
+                                               f"to ({gx:.2f}, {gy:.2f}) on the current map")
+        if grid.segment_free((sx, sy), (gx, gy)):
+            path = np.array([[sx, sy], [gx, gy]])
+            return done("ok", path=path, length_m=polyline_length(path))
+        deadline = t0 + cfg.time_budget_s
+        best = self._solve_ompl(grid, (sx, sy), (gx, gy), t0, deadline)
+        if best is None:
+            return done("timeout", reason=f"{cfg.planner} found no exact path within {cfg.time_budget_s:.3f} s")
+        return done("ok", path=best, length_m=polyline_length(best))
+
+    def _solve_ompl(self, grid: CostGrid, start, goal, t0: float, deadline: float) -> np.ndarray | None:
+        from ompl import base as ob, geometric as og, util as ou
+
+        cfg = self.config
+        ou.setLogLevel(ou.LOG_ERROR)
+        xmin, ymin, xmax, ymax = grid.extent
+        space = ob.RealVectorStateSpace(2)
+        bounds = ob.RealVectorBounds(2)
+        bounds.setLow(0, xmin)
+        bounds.setHigh(0, xmax - 1e-6)
+        bounds.setLow(1, ymin)
+        bounds.setHigh(1, ymax - 1e-6)
+        space.setBounds(bounds)
+        ss = og.SimpleSetup(space)
+        si = ss.getSpaceInformation()
+        blocked, res = grid.blocked, grid.resolution
+        x0, y0 = grid.origin_xy
+        ny, nx = blocked.shape
+
+        def is_valid(state) -> bool:
+            ix = int((state[0] - x0) // res)
+            iy = int((state[1] - y0) // res)
+            return 0 <= ix < nx and 0 <= iy < ny and not blocked[iy, ix]
+
+        step = cfg.check_step_fraction * res
+
+        class GridMotionValidator(ob.MotionValidator):
+            """One vectorised segment test per motion instead of one Python call per sample."""
+
+            def checkMotion(self, s1, s2, *rest):  # noqa: N802 - OMPL API
+                a = np.array([s1[0], s1[1]])
+                b = np.array([s2[0], s2[1]])
+                n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+                pts = a + (np.arange(n + 1)[:, None] / n) * (b - a)
+                ix = np.floor((pts[:, 0] - x0) / res).astype(np.int64)
+                iy = np.floor((pts[:, 1] - y0) / res).astype(np.int64)
+                if ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny:
+                    return False
+                return not blocked[iy, ix].any()
+
+        ss.setStateValidityChecker(is_valid)
+        validator = GridMotionValidator(si)
+        si.setMotionValidator(validator)
+        si.setStateValidityCheckingResolution(min(1.0, step / max(si.getMaximumExtent(), 1e-9)))
+        s = space.allocState()
+        s[0], s[1] = start
+        g = space.allocState()
+        g[0], g[1] = goal
+        ss.setStartAndGoalStates(s, g)
+        planner = getattr(og, PLANNERS[cfg.planner])(si)
+        if cfg.range_m > 0 and hasattr(planner, "setRange"):
+            planner.setRange(cfg.range_m)
+        ss.setPlanner(planner)
+        optimizing = cfg.planner in OPTIMIZING
+        best, best_len = None, math.inf
+        for attempt in range(1 if optimizing else cfg.restarts):
+            now = time.perf_counter()
+            if attempt > 0 and now - t0 > cfg.restart_budget_fraction * cfg.time_budget_s:
+                break
+            remaining = deadline - now
+            if remaining <= 0:
+                break
+            if attempt > 0:
+                ss.clear()
+            # keep a share of the budget for simplification
+            ss.solve(remaining * (0.7 if cfg.simplify else 1.0))
+            if not ss.haveExactSolutionPath():
+                continue
+            raw = _path_xy(ss.getSolutionPath())
+            candidate = raw
+            if cfg.simplify:
+                ss.simplifySolution(max(1e-3, 0.5 * (deadline - time.perf_counter())))
+                candidate = _path_xy(ss.getSolutionPath())
+                if not grid.path_free(candidate):  # smoothing may cut a corner: keep the raw path
+                    candidate = raw
+            if not grid.path_free(candidate):
+                continue
+            length = polyline_length(candidate)
+            if length < best_len:
+                best, best_len = candidate, length
+        return best
+
+
+def _path_xy(path) -> np.ndarray:
+    return np.array([[path.getState(i)[0], path.getState(i)[1]] for i in range(path.getStateCount())])
+
+
+def _finite_xy(xy, name: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in np.asarray(xy, dtype=float).ravel()[:2])
+    except (TypeError, ValueError):
+        raise NavigationError(f"{name} must be (x, y) numbers, got {xy!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise NavigationError(f"{name} ({x}, {y}) is not a finite position")
+    return x, y
