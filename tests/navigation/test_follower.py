@@ -1,0 +1,63 @@
+import math
+
+import numpy as np
+
+from navigation.follower import BLOCKED, RECOVERING, REACHED, ROTATING, STUCK, FollowerConfig, PathFollower
+from navigation.types import Pose2D
+from tests.navigation.synthetic import Unicycle, World
+
+DT = 0.05
+
+
+def drive(follower, robot, grid=None, max_t=60.0, moves=True):
+    t, statuses = 0.0, []
+    while t < max_t:
+        cmd = follower.step(robot.pose, t, grid)
+        statuses.append(cmd.status)
+        if cmd.done:
+            return cmd, statuses, t
+        if moves:
+            robot.step(cmd.v, cmd.w, DT)
+        t += DT
+    return cmd, statuses, t
+
+
+def test_follower_drives_a_unicycle_along_an_s_path_to_tolerance():
+    s = np.linspace(0, 1, 60)
+    path = np.stack([0.5 + 4.0 * s, 1.5 + 0.8 * np.sin(2 * math.pi * s)], axis=1)
+    robot = Unicycle(Pose2D(0.5, 1.5, math.pi))            # facing away: must turn in place first
+    follower = PathFollower(FollowerConfig())
+    follower.set_path(path, goal_yaw=math.pi / 2)
+    grid = World.empty(6.0, 3.0).truth_cost_grid()
+    cmd, statuses, t = drive(follower, robot, grid)
+    assert cmd.status == REACHED, cmd
+    assert statuses[0] == ROTATING
+    assert robot.pose.distance_to(Pose2D(*path[-1])) <= follower.config.goal_xy_tol_m + 0.02
+    assert abs(math.remainder(robot.pose.yaw - math.pi / 2, 2 * math.pi)) <= follower.config.goal_yaw_tol_rad
+    # tracked the path: never far from it
+    trace = np.array([[p.x, p.y] for p in robot.trace])
+    dev = np.min(np.linalg.norm(trace[:, None] - path[None], axis=2), axis=1)
+    assert dev.max() < 0.25
+    assert t < 30.0
+
+
+def test_newly_occupied_cells_on_the_path_report_blocked():
+    world = World.empty(6.0, 3.0)
+    follower = PathFollower()
+    follower.set_path(np.array([[0.5, 1.5], [5.5, 1.5]]))
+    assert follower.step(Pose2D(0.5, 1.5, 0.0), 0.0, world.truth_cost_grid()).status != BLOCKED
+    world.box(2.0, 1.2, 2.3, 1.8)   # an object moved onto the path
+    cmd = follower.step(Pose2D(0.5, 1.5, 0.0), 0.1, world.truth_cost_grid())
+    assert cmd.status == BLOCKED and cmd.v == 0.0 and cmd.w == 0.0
+
+
+def test_no_progress_triggers_recovery_then_stuck():
+    cfg = FollowerConfig(stuck_window_s=1.0, max_recoveries=1)
+    follower = PathFollower(cfg)
+    follower.set_path(np.array([[0.5, 1.5], [5.5, 1.5]]))
+    robot = Unicycle(Pose2D(0.5, 1.5, 0.0))
+    grid = World.empty(6.0, 3.0).truth_cost_grid()
+    cmd, statuses, _ = drive(follower, robot, grid, max_t=20.0, moves=False)   # wheels spin, no motion
+    assert RECOVERING in statuses
+    assert cmd.status == STUCK and "no progress" in cmd.reason
+    assert cmd.v == 0.0 and cmd.w == 0.0
