@@ -24,8 +24,8 @@ class CostGrid:
     """Inflated planning grid. Cell (iy, ix) has its centre at origin + (ix + 0.5, iy + 0.5) * res.
 
     blocked: the robot centre may not be in the cell (near an obstacle, or unknown when the
-    builder says unknown blocks). clearance_m: distance from the cell centre to the nearest
-    occupied cell (inf where none). state: UNKNOWN / FREE / OCCUPIED per cell.
+    builder says unknown blocks). clearance_m: a lower bound of the distance from any point of
+    the cell to the nearest occupied cell (inf where none; 0 in occupied cells). state: UNKNOWN / FREE / OCCUPIED per cell.
     """
 
     blocked: np.ndarray
@@ -33,6 +33,7 @@ class CostGrid:
     state: np.ndarray
     origin_xy: tuple[float, float]
     resolution: float
+    inflation_radius_m: float
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -119,14 +120,18 @@ def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_r
     state = np.asarray(state, dtype=np.int8)
     occupied = state == OCCUPIED
     if occupied.any():
-        clearance = ndimage.distance_transform_edt(~occupied) * resolution
+        # centre-to-centre distance minus one cell: a lower bound (axis-aligned) for the gap
+        # between any point of this cell and the obstacle cell's edge, so discretisation does
+        # not eat the inflation margin
+        clearance = np.maximum(ndimage.distance_transform_edt(~occupied) - 1.0, 0.0) * resolution
     else:
         clearance = np.full(state.shape, np.inf)
     blocked = clearance <= inflation_radius_m
     if unknown_blocks:
         blocked |= state == UNKNOWN
     return CostGrid(blocked=blocked, clearance_m=clearance, state=state,
-                    origin_xy=(float(origin_xy[0]), float(origin_xy[1])), resolution=float(resolution))
+                    origin_xy=(float(origin_xy[0]), float(origin_xy[1])), resolution=float(resolution),
+                    inflation_radius_m=float(inflation_radius_m))
 
 
 def free_components(grid: CostGrid) -> np.ndarray:

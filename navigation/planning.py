@@ -82,11 +82,16 @@ def goal_problem(grid: CostGrid, x: float, y: float) -> str | None:
         return (f"goal ({x:.2f}, {y:.2f}) is outside the map "
                 f"[{xmin:.2f}, {xmax:.2f}] x [{ymin:.2f}, {ymax:.2f}] m")
     cell = grid.world_to_cell(np.array([x, y]))
+    if grid.state[cell] == OCCUPIED:
+        return f"goal ({x:.2f}, {y:.2f}) is inside an obstacle (occupied cell)"
+    clearance = float(grid.clearance_m[cell])
+    if clearance <= grid.inflation_radius_m:
+        return (f"goal ({x:.2f}, {y:.2f}) is inside an obstacle: clearance {clearance:.2f} m "
+                f"is less than the {grid.inflation_radius_m:.2f} m the robot needs")
     if grid.state[cell] == UNKNOWN:
         return f"goal ({x:.2f}, {y:.2f}) lies in unmapped space"
-    if grid.state[cell] == OCCUPIED or grid.blocked[cell]:
-        return (f"goal ({x:.2f}, {y:.2f}) is inside an obstacle: clearance "
-                f"{float(grid.clearance_m[cell]):.2f} m is less than the robot needs")
+    if grid.blocked[cell]:
+        return f"goal ({x:.2f}, {y:.2f}) is in a blocked cell"
     return None
 
 

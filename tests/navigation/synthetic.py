@@ -99,3 +99,24 @@ def apartment(seed: int, width_m: float = 9.0, height_m: float = 7.0) -> World:
         x, y = rng.uniform(0.3, width_m - 1.5), rng.uniform(0.3, height_m - 1.5)
         w.box(x, y, x + bw, y + bh)
     return w
+
+
+def closed_loop(nav, world: World, robot: Unicycle, max_t: float, dt: float = 0.05,
+                events=None) -> dict:
+    """Scan -> map -> navigator -> unicycle at 20 Hz until a terminal status; `events` maps a
+    time to a callable(world) run once (e.g. an object moved onto the path)."""
+    events = dict(events or {})
+    t, collisions, commands = 0.0, 0, []
+    while t < max_t:
+        for when in [k for k in events if k <= t]:
+            events.pop(when)(world)
+        nav.observe_scan(world.scan(robot.pose), robot.pose)
+        cmd = nav.step(robot.pose, t)
+        commands.append(cmd)
+        if cmd.done:
+            break
+        robot.step(cmd.v, cmd.w, dt)
+        collisions += world.collides(robot.pose)
+        t += dt
+    return {"status": commands[-1].status, "reason": commands[-1].reason, "t": t,
+            "collisions": collisions, "commands": commands}

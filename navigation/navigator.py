@@ -1,0 +1,195 @@
+"""Navigator: occupancy map + OMPL planner + path follower, with replanning.
+
+A goal ends in one of three statuses, each with a reason: "reached", "unreachable" (no free
+connection, or the goal itself became blocked), "stuck" (no progress after recoveries, or too
+many replans). On any of them the command is a stop (v = w = 0), so a caller that just forwards
+commands to the wheels stops safely.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from navigation.errors import NavigationError
+from navigation.follower import BLOCKED, REACHED, RECOVERING, STUCK, FollowerConfig, PathFollower
+from navigation.grid import CostGrid
+from navigation.occupancy import OccupancyConfig, OccupancyMap
+from navigation.planning import Planner, PlannerConfig, PlanResult, goal_problem
+from navigation.types import DepthPoints, Pose2D, Scan, as_pose
+
+IDLE, ACTIVE, ESCAPING, REACHED_S, UNREACHABLE, STUCK_S = (
+    "idle", "active", "escaping", "reached", "unreachable", "stuck")
+TERMINAL = frozenset({REACHED_S, UNREACHABLE, STUCK_S})
+
+
+@dataclass(frozen=True)
+class NavigatorConfig:
+    occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    follower: FollowerConfig = field(default_factory=FollowerConfig)
+    max_replans: int = 25                # per goal
+    max_planner_timeouts: int = 3        # consecutive
+    escape_speed: float = 0.10
+    escape_timeout_s: float = 6.0
+
+
+@dataclass(frozen=True)
+class NavCommand:
+    v: float
+    w: float
+    status: str
+    reason: str = ""
+
+    @property
+    def done(self) -> bool:
+        return self.status in TERMINAL
+
+
+@dataclass
+class NavStats:
+    plans: int = 0
+    replans: int = 0
+    plan_ms: list[float] = field(default_factory=list)
+    escapes: int = 0
+    recoveries: int = 0
+
+
+class Navigator:
+    def __init__(self, config: NavigatorConfig | None = None, occupancy: OccupancyMap | None = None,
+                 start_xy=(0.0, 0.0)) -> None:
+        self.config = config or NavigatorConfig()
+        self.map = occupancy or OccupancyMap(self.config.occupancy, center_xy=start_xy)
+        self.planner = Planner(self.config.planner)
+        self.follower = PathFollower(self.config.follower)
+        self.stats = NavStats()
+        self.goal: Pose2D | None = None
+        self.goal_yaw: float | None = None
+        self.status = IDLE
+        self.reason = ""
+        self.path = np.empty((0, 2))
+        self._need_plan = False
+        self._timeouts = 0
+        self._escape: tuple[np.ndarray, float] | None = None
+        self._replans_this_goal = 0
+
+    # ------------------------------------------------------------------ sensing
+    def observe_scan(self, scan: Scan, base_pose) -> None:
+        self.map.integrate_scan(scan, base_pose)
+
+    def observe_depth(self, depth: DepthPoints) -> None:
+        self.map.integrate_depth(depth)
+
+    # ------------------------------------------------------------------ goals
+    def set_goal(self, goal, use_yaw: bool = True) -> None:
+        """Refuses (NavigationError) a goal that is outside the map, unmapped or inside an obstacle."""
+        goal = as_pose(goal, "goal")
+        problem = goal_problem(self.map.cost_grid(), goal.x, goal.y)
+        if problem:
+            raise NavigationError(problem)
+        self.goal = goal
+        self.goal_yaw = goal.yaw if use_yaw else None
+        self.status, self.reason = ACTIVE, ""
+        self._need_plan = True
+        self._timeouts = 0
+        self._replans_this_goal = 0
+        self._escape = None
+
+    def cancel(self) -> None:
+        self.goal, self.status, self.reason = None, IDLE, "cancelled"
+        self.path = np.empty((0, 2))
+
+    # ------------------------------------------------------------------ control
+    def step(self, pose, t: float) -> NavCommand:
+        pose = as_pose(pose, "pose")
+        if not math.isfinite(t):
+            raise NavigationError(f"time must be finite, got {t}")
+        if self.goal is None:
+            return NavCommand(0.0, 0.0, IDLE, self.reason)
+        if self.status in TERMINAL:
+            return NavCommand(0.0, 0.0, self.status, self.reason)
+        grid = self.map.cost_grid()
+        if self._escape is not None:
+            return self._escape_step(pose, t, grid)
+        if self._need_plan:
+            stop = self._plan(pose, t, grid)
+            if stop is not None:
+                return stop
+        cmd = self.follower.step(pose, t, grid)
+        if cmd.status == REACHED:
+            return self._finish(REACHED_S, cmd.reason)
+        if cmd.status == STUCK:
+            return self._finish(STUCK_S, cmd.reason)
+        if cmd.status == BLOCKED:
+            self._need_plan = True
+            self._replans_this_goal += 1
+            self.stats.replans += 1
+            if self._replans_this_goal > self.config.max_replans:
+                return self._finish(STUCK_S, f"path blocked again after {self.config.max_replans} replans")
+            stop = self._plan(pose, t, grid)
+            if stop is not None:
+                return stop
+            cmd = self.follower.step(pose, t, grid)
+        if cmd.status == RECOVERING and cmd.reason.startswith("recovery "):
+            self.stats.recoveries += 1
+        self.status = ACTIVE
+        return NavCommand(cmd.v, cmd.w, ACTIVE, cmd.status)
+
+    def _plan(self, pose: Pose2D, t: float, grid: CostGrid) -> NavCommand | None:
+        """Plan from the current pose; returns a command when no path to follow exists yet."""
+        problem = goal_problem(grid, self.goal.x, self.goal.y)
+        if problem:
+            return self._finish(UNREACHABLE, problem)
+        result: PlanResult = self.planner.plan(grid, pose.xy, self.goal.xy)
+        self.stats.plans += 1
+        self.stats.plan_ms.append(result.plan_ms)
+        if result.status == "ok":
+            self._timeouts = 0
+            self._need_plan = False
+            self.path = result.path
+            self.follower.set_path(result.path, self.goal_yaw, keep_recoveries=True)
+            return None
+        if result.status == "unreachable":
+            return self._finish(UNREACHABLE, result.reason)
+        if result.status == "start_blocked":
+            if result.escape_xy is None:
+                return self._finish(STUCK_S, result.reason + " and no free cell exists")
+            self.stats.escapes += 1
+            self._escape = (np.asarray(result.escape_xy, dtype=float), t + self.config.escape_timeout_s)
+            return self._escape_step(pose, t, grid)
+        if result.status == "timeout":
+            self._timeouts += 1
+            if self._timeouts >= self.config.max_planner_timeouts:
+                return self._finish(UNREACHABLE, f"{result.reason} ({self._timeouts} times)")
+            return NavCommand(0.0, 0.0, ACTIVE, "planner timeout, retrying")
+        raise NavigationError(f"unexpected plan status {result.status!r}")
+
+    def _escape_step(self, pose: Pose2D, t: float, grid: CostGrid) -> NavCommand:
+        """Back out of an inflated zone along the shortest way to free space (forward or reverse,
+        whichever needs less turning), slowly."""
+        target, deadline = self._escape
+        if not grid.blocked_at(pose.xy[None])[0]:
+            self._escape = None
+            self._need_plan = True
+            return NavCommand(0.0, 0.0, ACTIVE, "escaped inflated zone")
+        if t > deadline:
+            self._escape = None
+            return self._finish(STUCK_S, f"could not leave the inflated zone within {self.config.escape_timeout_s} s")
+        d = target - pose.xy
+        dist = float(np.hypot(*d))
+        if dist < 0.02:  # at the target cell centre yet still blocked: map changed, re-plan
+            self._escape = None
+            self._need_plan = True
+            return NavCommand(0.0, 0.0, ACTIVE, "escape target reached")
+        heading = math.atan2(d[1], d[0])
+        err_fwd = math.remainder(heading - pose.yaw, 2 * math.pi)
+        err_back = math.remainder(heading - pose.yaw - math.pi, 2 * math.pi)
+        direction, err = (1.0, err_fwd) if abs(err_fwd) <= abs(err_back) else (-1.0, err_back)
+        w = float(np.clip(2.0 * err, -1.0, 1.0))
+        v = direction * self.config.escape_speed if abs(err) < 0.5 else 0.0
+        return NavCommand(v, w, ACTIVE, "escaping inflated zone")
+
+    def _finish(self, status: str, reason: str) -> NavCommand:
+        self.status, self.reason = status, reason
+        return NavCommand(0.0, 0.0, status, reason)

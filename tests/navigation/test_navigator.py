@@ -1,0 +1,86 @@
+import math
+
+import numpy as np
+import pytest
+
+from navigation.errors import NavigationError
+from navigation.navigator import Navigator
+from navigation.types import Pose2D
+from tests.navigation.synthetic import Unicycle, World, closed_loop
+
+
+def loop_world() -> World:
+    """A 6 x 4 m room with a central block: two corridors (south short, north long) to the goal."""
+    return World.empty(6.0, 4.0).box(1.5, 1.0, 4.5, 2.6)
+
+
+def premapped(world: World, poses) -> Navigator:
+    nav = Navigator(start_xy=poses[0][:2])
+    for p in poses:
+        nav.observe_scan(world.scan(Pose2D(*p), n_rays=360), Pose2D(*p))
+    return nav
+
+
+def test_blocked_corridor_triggers_replanning_and_the_robot_still_arrives():
+    world = loop_world()
+    nav = premapped(world, [(0.6, 0.5, 0.0), (3.0, 0.5, 0.0), (5.4, 0.5, 0.0), (3.0, 3.3, 0.0),
+                            (0.6, 3.3, 0.0), (5.4, 3.3, 0.0)])
+    robot = Unicycle(Pose2D(0.6, 0.5, 0.0))
+    nav.set_goal(Pose2D(5.4, 0.5, 0.0))
+    first_path = None
+
+    def block_south_corridor(w):
+        nonlocal first_path
+        first_path = nav.path.copy()
+        w.box(3.0, 0.05, 3.3, 1.0)      # a moved object closes the south corridor
+
+    run = closed_loop(nav, world, robot, max_t=90.0, events={1.0: block_south_corridor})
+    assert run["status"] == "reached", run["reason"]
+    assert first_path is not None and first_path[:, 1].max() < 1.0     # first plan went south
+    assert nav.stats.replans >= 1
+    assert nav.path[:, 1].max() > 2.6                                   # the final plan goes north
+    assert run["collisions"] == 0
+
+
+def test_unreachable_goal_returns_unreachable_and_the_robot_stops():
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.0, 3.05, 2.0, value=False)
+    nav = premapped(world, [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)])
+    robot = Unicycle(Pose2D(1.0, 1.5, 0.0))
+    nav.set_goal(Pose2D(5.0, 1.5, 0.0))
+    # the door gets closed while the robot drives to it
+    run = closed_loop(nav, world, robot, max_t=60.0,
+                      events={0.5: lambda w: w.box(2.95, 1.0, 3.05, 2.0)})
+    assert run["status"] == "unreachable", run["reason"]
+    assert "no free connection" in run["reason"]
+    last = run["commands"][-1]
+    assert last.v == 0.0 and last.w == 0.0
+    assert nav.step(robot.pose, run["t"] + 1.0).v == 0.0     # and keeps stopping
+    assert run["collisions"] == 0
+
+
+def test_goal_in_obstacle_outside_map_and_nan_pose_are_refused_clearly():
+    world = loop_world()
+    nav = premapped(world, [(0.6, 0.5, 0.0), (3.0, 0.5, 0.0)])
+    with pytest.raises(NavigationError, match=r"goal \(3.00, 0.90\) is inside an obstacle: clearance 0.05 m is less than the 0.28 m"):
+        nav.set_goal((3.0, 0.9, 0.0))
+    with pytest.raises(NavigationError, match=r"goal \(2.00, 0.05\) is inside an obstacle"):
+        nav.set_goal((2.0, 0.05, 0.0))
+    with pytest.raises(NavigationError, match="outside the map"):
+        nav.set_goal((40.0, 0.5, 0.0))
+    with pytest.raises(NavigationError, match="goal must be finite"):
+        nav.set_goal((math.nan, 0.5, 0.0))
+    nav.set_goal((3.0, 0.5, 0.0))
+    with pytest.raises(NavigationError, match="Pose2D.x must be a finite number"):
+        nav.step(Pose2D(math.nan, 0.5, 0.0), 0.0)
+
+
+def test_start_inside_inflation_is_backed_out_before_planning():
+    world = World.empty(4.0, 3.0)
+    nav = premapped(world, [(1.0, 1.5, 0.0), (3.0, 1.5, 0.0)])
+    robot = Unicycle(Pose2D(0.3, 1.5, math.pi))   # 0.025 m clear of the wall, facing it
+    nav.observe_scan(world.scan(robot.pose), robot.pose)
+    nav.set_goal(Pose2D(3.0, 1.5, 0.0))
+    run = closed_loop(nav, world, robot, max_t=40.0)
+    assert run["status"] == "reached", run["reason"]
+    assert nav.stats.escapes >= 1
+    assert run["collisions"] == 0
