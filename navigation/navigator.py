@@ -73,6 +73,7 @@ class Navigator:
         self._timeouts = 0
         self._escape: tuple[np.ndarray, float] | None = None
         self._replans_this_goal = 0
+        self.goal_blocked = False   # the last failure was the goal itself becoming blocked
 
     # ------------------------------------------------------------------ sensing
     def observe_scan(self, scan: Scan, base_pose) -> None:
@@ -95,6 +96,7 @@ class Navigator:
         self._timeouts = 0
         self._replans_this_goal = 0
         self._escape = None
+        self.goal_blocked = False
 
     def cancel(self) -> None:
         self.goal, self.status, self.reason = None, IDLE, "cancelled"
@@ -140,6 +142,7 @@ class Navigator:
         """Plan from the current pose; returns a command when no path to follow exists yet."""
         problem = goal_problem(grid, self.goal.x, self.goal.y)
         if problem:
+            self.goal_blocked = True
             return self._finish(UNREACHABLE, problem)
         result: PlanResult = self.planner.plan(grid, pose.xy, self.goal.xy)
         self.stats.plans += 1

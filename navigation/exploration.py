@@ -1,0 +1,225 @@
+"""Frontier exploration (free cells next to unknown, clustered, scored by gain against path
+cost) and a scripted-waypoints mode behind the same `next_goal` interface."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from navigation.errors import NavigationError
+from navigation.grid import FREE, UNKNOWN, CostGrid, free_components, geodesic_distance
+from navigation.types import Pose2D, as_pose
+
+_CROSS = ndimage.generate_binary_structure(2, 1)
+_SQUARE = np.ones((3, 3), dtype=bool)
+
+
+@dataclass(frozen=True)
+class ExplorationConfig:
+    min_frontier_cells: int = 5          # smaller clusters are map noise
+    gain_weight: float = 1.0             # score per metre of frontier...
+    gain_cap_m: float = 3.0              # ...counted up to this length
+    distance_weight: float = 1.0         # score lost per metre of path
+    min_goal_distance_m: float = 0.25    # a goal under the robot reveals nothing
+    failed_radius_m: float = 0.4         # goals near a failed one are skipped
+    revealed_radius_m: float = 0.3       # a goal is spent when no frontier is this close
+    goal_extra_clearance_m: float = 0.1  # prefer goal cells this much clearer than the inflation
+
+    def __post_init__(self) -> None:
+        if self.min_frontier_cells < 1:
+            raise NavigationError("ExplorationConfig.min_frontier_cells must be >= 1")
+
+
+@dataclass(frozen=True)
+class Frontier:
+    cells: np.ndarray            # (K, 2) cell indices (iy, ix)
+    size_m: float
+    centroid_xy: np.ndarray
+    goal_xy: np.ndarray          # reachable, unblocked frontier cell nearest the robot by path
+    path_m: float
+    score: float
+
+
+def frontier_mask(grid: CostGrid) -> np.ndarray:
+    """Known-free cells with an unknown 4-neighbour."""
+    unknown = grid.state == UNKNOWN
+    return (grid.state == FREE) & ndimage.binary_dilation(unknown, structure=_CROSS)
+
+
+def find_frontiers(grid: CostGrid, robot_xy, config: ExplorationConfig | None = None,
+                   failed_xy: list[np.ndarray] | None = None) -> list[Frontier]:
+    """Frontier clusters reachable from the robot, best score first."""
+    cfg = config or ExplorationConfig()
+    robot_xy = np.asarray(robot_xy, dtype=float)
+    mask = frontier_mask(grid)
+    labels, n = ndimage.label(mask, structure=_SQUARE)
+    if n == 0:
+        return []
+    start = grid.world_to_cell(robot_xy)
+    if not grid.inside(*start):
+        raise NavigationError(f"robot ({robot_xy[0]:.2f}, {robot_xy[1]:.2f}) is outside the map")
+    if grid.blocked[start]:
+        # plan from the nearest free cell: the navigator backs the robot out first
+        _, (iy, ix) = ndimage.distance_transform_edt(grid.blocked, return_indices=True)
+        start = (int(iy[start]), int(ix[start]))
+    component = free_components(grid)
+    reach_label = component[start]
+    dist = geodesic_distance(grid, start)
+    failed = np.array(failed_xy, dtype=float).reshape(-1, 2) if failed_xy else np.empty((0, 2))
+    out = []
+    for k in range(1, n + 1):
+        cells = np.argwhere(labels == k)
+        if len(cells) < cfg.min_frontier_cells:
+            continue
+        iy, ix = cells[:, 0], cells[:, 1]
+        ok = (component[iy, ix] == reach_label) & (reach_label != 0) & np.isfinite(dist[iy, ix])
+        if not ok.any():
+            continue
+        centres = grid.cell_to_world(iy, ix)
+        far_enough = np.linalg.norm(centres - robot_xy, axis=1) >= cfg.min_goal_distance_m
+        if len(failed):
+            near_failed = np.min(np.linalg.norm(centres[:, None] - failed[None], axis=2), axis=1) < cfg.failed_radius_m
+            ok &= ~near_failed
+        ok &= far_enough
+        if not ok.any():
+            continue
+        roomy = ok & (grid.clearance_m[iy, ix] >= grid.inflation_radius_m + cfg.goal_extra_clearance_m)
+        if roomy.any():  # a goal next to unseen space may turn out to touch an obstacle
+            ok = roomy
+        d = np.where(ok, dist[iy, ix], np.inf)
+        best = int(np.argmin(d))
+        size_m = len(cells) * grid.resolution
+        score = cfg.gain_weight * min(size_m, cfg.gain_cap_m) - cfg.distance_weight * float(d[best])
+        out.append(Frontier(cells=cells, size_m=size_m, centroid_xy=centres.mean(axis=0),
+                            goal_xy=centres[best], path_m=float(d[best]), score=score))
+    out.sort(key=lambda f: -f.score)
+    return out
+
+
+@dataclass
+class FrontierExplorer:
+    """Picks the next frontier goal; remembers goals that failed so it does not retry them."""
+
+    config: ExplorationConfig = field(default_factory=ExplorationConfig)
+    failed: list[np.ndarray] = field(default_factory=list)
+
+    def next_goal(self, grid: CostGrid, robot_pose) -> Pose2D | None:
+        """None when no reachable frontier is left: exploration is complete."""
+        pose = as_pose(robot_pose, "robot_pose")
+        frontiers = find_frontiers(grid, pose.xy, self.config, self.failed)
+        if not frontiers:
+            return None
+        f = frontiers[0]
+        heading = f.centroid_xy - f.goal_xy
+        yaw = math.atan2(heading[1], heading[0]) if np.hypot(*heading) > 1e-6 else pose.yaw
+        return Pose2D(float(f.goal_xy[0]), float(f.goal_xy[1]), yaw)
+
+    def goal_spent(self, grid: CostGrid, goal_xy) -> bool:
+        """The frontier around the goal has been seen already (switch goals early)."""
+        mask = frontier_mask(grid)
+        r = int(math.ceil(self.config.revealed_radius_m / grid.resolution))
+        iy, ix = grid.world_to_cell(np.asarray(goal_xy, dtype=float))
+        window = mask[max(0, iy - r): iy + r + 1, max(0, ix - r): ix + r + 1]
+        return not window.any()
+
+    def mark_failed(self, goal_xy) -> None:
+        self.failed.append(np.asarray(goal_xy, dtype=float))
+
+
+@dataclass
+class WaypointExplorer:
+    """Scripted mode: visits the given poses in order (same interface as FrontierExplorer)."""
+
+    waypoints: list[Pose2D]
+    index: int = 0
+
+    def __post_init__(self) -> None:
+        self.waypoints = [as_pose(p, f"waypoints[{i}]") for i, p in enumerate(self.waypoints)]
+        if not self.waypoints:
+            raise NavigationError("WaypointExplorer needs at least one waypoint")
+
+    def next_goal(self, grid: CostGrid, robot_pose) -> Pose2D | None:
+        if self.index >= len(self.waypoints):
+            return None
+        self.index += 1
+        return self.waypoints[self.index - 1]
+
+    def goal_spent(self, grid: CostGrid, goal_xy) -> bool:
+        return False
+
+    def mark_failed(self, goal_xy) -> None:
+        """A scripted waypoint that failed is skipped, and the next one follows."""
+
+
+EXPLORERS = {"frontier": FrontierExplorer, "waypoints": WaypointExplorer}
+
+
+@dataclass
+class ExplorationStats:
+    goals: int = 0
+    failed_goals: int = 0
+    early_switches: int = 0
+
+
+class ExplorationSession:
+    """Drives a Navigator from goal to goal until the explorer has none left.
+
+    `step` returns the navigator's command, or a stop with status "done" (nothing left to
+    explore) or "stuck" (too many goals failed in a row).
+    """
+
+    def __init__(self, navigator, explorer=None, reselect_period_s: float = 1.0,
+                 max_consecutive_failures: int = 6) -> None:
+        from navigation.navigator import NavCommand
+
+        self._NavCommand = NavCommand
+        self.navigator = navigator
+        self.explorer = explorer or FrontierExplorer()
+        self.reselect_period_s = reselect_period_s
+        self.max_consecutive_failures = max_consecutive_failures
+        self.stats = ExplorationStats()
+        self.status = "exploring"
+        self.reason = ""
+        self._goal: Pose2D | None = None
+        self._last_check = -math.inf
+        self._failures_in_row = 0
+
+    def step(self, pose, t: float):
+        nav = self.navigator
+        pose = as_pose(pose, "pose")
+        if self.status != "exploring":
+            return self._NavCommand(0.0, 0.0, self.status, self.reason)
+        if self._goal is not None and nav.status in ("reached", "unreachable", "stuck"):
+            if nav.status == "reached" or self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy):
+                self._failures_in_row = 0
+            elif nav.goal_blocked:
+                # a frontier goal that turned out blocked once the unknown beyond it was seen
+                # has done its job: progress, not a failure; just never offer it again
+                self.explorer.mark_failed(self._goal.xy)
+                self._failures_in_row = 0
+            else:
+                self.stats.failed_goals += 1
+                self._failures_in_row += 1
+                self.explorer.mark_failed(self._goal.xy)
+            self._goal = None
+        if self._failures_in_row >= self.max_consecutive_failures:
+            self.status, self.reason = "stuck", f"{self._failures_in_row} exploration goals failed in a row ({nav.reason})"
+            return self._NavCommand(0.0, 0.0, self.status, self.reason)
+        if self._goal is not None and t - self._last_check >= self.reselect_period_s:
+            self._last_check = t
+            if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy):
+                self.stats.early_switches += 1
+                self._goal = None
+        if self._goal is None:
+            goal = self.explorer.next_goal(nav.map.cost_grid(), pose)
+            if goal is None:
+                nav.cancel()
+                self.status, self.reason = "done", "no reachable frontier left"
+                return self._NavCommand(0.0, 0.0, self.status, self.reason)
+            self.stats.goals += 1
+            self._goal = goal
+            self._last_check = t
+            nav.set_goal(goal, use_yaw=False)
+        return nav.step(pose, t)

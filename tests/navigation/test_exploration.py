@@ -1,0 +1,70 @@
+import numpy as np
+import pytest
+
+from navigation.errors import NavigationError
+from navigation.exploration import (ExplorationSession, FrontierExplorer, WaypointExplorer, find_frontiers,
+                                    frontier_mask)
+from navigation.grid import FREE, free_components
+from navigation.navigator import Navigator
+from navigation.occupancy import OccupancyMap
+from navigation.types import Pose2D
+from tests.navigation.synthetic import Unicycle, World, apartment
+
+
+def test_frontiers_are_free_cells_next_to_unknown_clustered_and_scored():
+    world = World.empty(8.0, 4.0).box(3.95, 0.0, 4.05, 4.0).box(3.95, 1.5, 4.05, 2.5, value=False)
+    omap = OccupancyMap(center_xy=(1.5, 2.0))
+    pose = Pose2D(1.5, 2.0, 0.0)
+    omap.integrate_scan(world.scan(pose, n_rays=360, range_max=3.0), pose)
+    grid = omap.cost_grid()
+    mask = frontier_mask(grid)
+    assert mask.any() and np.all(grid.state[mask] == FREE)
+    frontiers = find_frontiers(grid, pose.xy)
+    assert frontiers, "the doorway to the unseen room must be a frontier"
+    assert all(a.score >= b.score for a, b in zip(frontiers, frontiers[1:]))
+    best = frontiers[0]
+    assert not grid.blocked_at(best.goal_xy[None])[0] and best.path_m > 0
+    # a failed goal is not offered again
+    explorer = FrontierExplorer()
+    g1 = explorer.next_goal(grid, pose)
+    explorer.mark_failed(g1.xy)
+    g2 = explorer.next_goal(grid, pose)
+    assert g2 is None or np.hypot(*(g2.xy - g1.xy)) >= explorer.config.failed_radius_m
+
+
+def test_frontier_exploration_covers_a_synthetic_apartment_without_collisions():
+    world = apartment(2, width_m=7.0, height_m=5.0)
+    truth = world.truth_cost_grid()
+    roomiest = np.unravel_index(np.argmax(np.where(truth.blocked, -1.0, truth.clearance_m)), truth.shape)
+    start = Pose2D(*truth.cell_to_world(*roomiest), 0.0)
+    nav = Navigator(start_xy=start.xy)
+    session = ExplorationSession(nav)
+    robot = Unicycle(start)
+    t, dt, collisions = 0.0, 0.1, 0
+    while t < 400.0:
+        nav.observe_scan(world.scan(robot.pose, n_rays=180, range_max=5.0), robot.pose)
+        cmd = session.step(robot.pose, t)
+        if session.status != "exploring":
+            break
+        robot.step(cmd.v, cmd.w, dt)
+        collisions += world.collides(robot.pose)
+        t += dt
+    assert session.status == "done", session.reason
+    # coverage of the truly reachable free area (robot-centre reachable, seen as free)
+    labels = free_components(truth)
+    reachable = labels == labels[truth.world_to_cell(start.xy)]
+    grid = nav.map.cost_grid()
+    iy, ix = np.nonzero(reachable)
+    seen = grid.state[grid.world_to_cell(truth.cell_to_world(iy, ix))] == FREE
+    assert seen.mean() >= 0.95
+    assert collisions == 0
+
+
+def test_waypoint_mode_returns_scripted_goals_in_order():
+    grid = World.empty(4.0, 4.0).truth_cost_grid()
+    explorer = WaypointExplorer([(1.0, 1.0, 0.0), Pose2D(2.0, 2.0, 1.0)])
+    assert explorer.next_goal(grid, (0.5, 0.5, 0)).xy.tolist() == [1.0, 1.0]
+    assert explorer.next_goal(grid, (0.5, 0.5, 0)).yaw == 1.0
+    assert explorer.next_goal(grid, (0.5, 0.5, 0)) is None
+    with pytest.raises(NavigationError, match=r"waypoints\[0\] must be finite"):
+        WaypointExplorer([(float("nan"), 1.0, 0.0)])
