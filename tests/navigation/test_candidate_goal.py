@@ -1,0 +1,41 @@
+import math
+
+import numpy as np
+import pytest
+
+from navigation.candidate_goal import candidate_goal
+from navigation.errors import NavigationError
+from navigation.types import Pose2D
+from tests.navigation.synthetic import World
+
+
+def room() -> World:
+    # 6 x 4 m, a table-sized block in the middle and a sealed closet at the right end
+    return World.empty(6.0, 4.0).box(2.5, 1.5, 3.5, 2.5).box(5.0, 0.0, 5.1, 4.0)
+
+
+def test_free_reachable_candidate_pose_is_kept_and_faces_the_point():
+    grid = room().truth_cost_grid()
+    result = candidate_goal(grid, Pose2D(1.0, 2.0, 0.0), robot_xy=(0.6, 0.6), look_at_xy=(2.4, 2.0))
+    assert result.pose is not None and result.moved_m == 0.0
+    assert result.pose.yaw == pytest.approx(0.0, abs=1e-9)
+
+
+def test_blocked_candidate_pose_moves_to_a_nearby_free_pose_looking_at_the_same_place():
+    grid = room().truth_cost_grid()
+    cam = Pose2D(2.4, 2.0, 0.0)          # camera pose recorded right against the block
+    target = (2.55, 2.0)                 # an object on the block's edge
+    result = candidate_goal(grid, cam, robot_xy=(0.6, 0.6), look_at_xy=target)
+    pose = result.pose
+    assert pose is not None and 0 < result.moved_m <= 0.6
+    assert not grid.blocked_at(pose.xy[None])[0]
+    bearing = math.atan2(target[1] - pose.y, target[0] - pose.x)
+    assert abs(math.remainder(pose.yaw - bearing, 2 * math.pi)) < 1e-9
+
+
+def test_candidate_behind_a_wall_is_reported_without_a_pose():
+    grid = room().truth_cost_grid()
+    result = candidate_goal(grid, Pose2D(5.5, 2.0, math.pi), robot_xy=(0.6, 0.6), look_at_xy=(5.6, 1.0))
+    assert result.pose is None and "reachable" in result.reason
+    with pytest.raises(NavigationError, match="camera_pose must be finite"):
+        candidate_goal(grid, (math.nan, 1.0, 0.0), robot_xy=(0.6, 0.6))
