@@ -14,7 +14,8 @@ from typing import Callable
 import numpy as np
 
 from navigation.errors import NavigationError
-from navigation.grid import OCCUPIED, UNKNOWN, CostGrid, densify, free_components, nearest_unblocked_cell, polyline_length
+from navigation.grid import (OCCUPIED, UNKNOWN, CostGrid, free_components, grid_shortest_path, nearest_unblocked_cell,
+                             polyline_length)
 
 
 # Planner name -> class name in ompl.geometric. Strings only: OMPL objects at module level leak.
@@ -41,8 +42,12 @@ class PlannerConfig:
     time_budget_s: float = 0.2          # whole plan() call, pre-check and simplification included
     simplify: bool = True               # OMPL shortcutting + B-spline smoothing
     restarts: int = 3                   # non-optimizing planners: best of this many solutions
-    restart_budget_fraction: float = 0.25  # ...started while less than this share of the budget is used
+    restart_budget_fraction: float = 0.1  # ...started while less than this share of the budget is used
     range_m: float = 0.0                # planner step; 0 = OMPL's default
+    # Sampling planners rarely thread 0.2 m wide inflated doorways in time. If none has an
+    # exact path after this share of the budget, OMPL's simplifier is seeded with the grid
+    # shortest path instead (PlanResult.method says so); 0 disables the seed.
+    grid_seed_after_fraction: float = 0.3
     check_step_fraction: float = 0.5    # motion checks every fraction * cell size
 
     def __post_init__(self) -> None:
@@ -67,6 +72,8 @@ class PlanResult:
     reason: str = ""
     planner: str = ""
     escape_xy: np.ndarray | None = None
+    used_ompl: bool = False     # False: answered by the grid pre-checks or a free straight line
+    method: str = ""            # "direct" | the planner name | "grid_seed" (simplified grid path)
 
     @property
     def ok(self) -> bool:
@@ -146,14 +153,15 @@ class Planner:
                                                f"to ({gx:.2f}, {gy:.2f}) on the current map")
         if grid.segment_free((sx, sy), (gx, gy)):
             path = np.array([[sx, sy], [gx, gy]])
-            return done("ok", path=path, length_m=polyline_length(path))
+            return done("ok", path=path, length_m=polyline_length(path), method="direct")
         deadline = t0 + cfg.time_budget_s
-        best = self._solve_ompl(grid, (sx, sy), (gx, gy), t0, deadline)
+        best, method = self._solve_ompl(grid, (sx, sy), (gx, gy), t0, deadline)
         if best is None:
-            return done("timeout", reason=f"{cfg.planner} found no exact path within {cfg.time_budget_s:.3f} s")
-        return done("ok", path=best, length_m=polyline_length(best))
+            return done("timeout", used_ompl=True, method=method,
+                        reason=f"{cfg.planner} found no exact path within {cfg.time_budget_s:.3f} s")
+        return done("ok", path=best, length_m=polyline_length(best), used_ompl=True, method=method)
 
-    def _solve_ompl(self, grid: CostGrid, start, goal, t0: float, deadline: float) -> np.ndarray | None:
+    def _solve_ompl(self, grid: CostGrid, start, goal, t0: float, deadline: float) -> tuple[np.ndarray | None, str]:
         from ompl import base as ob, geometric as og, util as ou
 
         cfg = self.config
@@ -178,20 +186,22 @@ class Planner:
             return 0 <= ix < nx and 0 <= iy < ny and not blocked[iy, ix]
 
         step = cfg.check_step_fraction * res
+        inv_step, inv_res = 1.0 / step, 1.0 / res
+        blocked_flat = blocked.ravel()
+        fractions = np.arange(int(math.hypot(xmax - xmin, ymax - ymin) * inv_step) + 2, dtype=float)
 
         class GridMotionValidator(ob.MotionValidator):
-            """One vectorised segment test per motion instead of one Python call per sample."""
+            """One vectorised segment test per motion instead of one Python call per sample.
+            States lie inside the grid (the space bounds are the grid extent), so truncation
+            equals floor and no bounds test is needed."""
 
             def checkMotion(self, s1, s2, *rest):  # noqa: N802 - OMPL API
-                a = np.array([s1[0], s1[1]])
-                b = np.array([s2[0], s2[1]])
-                n = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
-                pts = a + (np.arange(n + 1)[:, None] / n) * (b - a)
-                ix = np.floor((pts[:, 0] - x0) / res).astype(np.int64)
-                iy = np.floor((pts[:, 1] - y0) / res).astype(np.int64)
-                if ix.min() < 0 or iy.min() < 0 or ix.max() >= nx or iy.max() >= ny:
-                    return False
-                return not blocked[iy, ix].any()
+                ax, ay, bx, by = s1[0] - x0, s1[1] - y0, s2[0] - x0, s2[1] - y0
+                n = int(math.hypot(bx - ax, by - ay) * inv_step) + 1
+                t = fractions[: n + 1] * (1.0 / n)
+                ix = ((ax + t * (bx - ax)) * inv_res).astype(np.intp)
+                iy = ((ay + t * (by - ay)) * inv_res).astype(np.intp)
+                return not blocked_flat[iy * nx + ix].any()
 
         ss.setStateValidityChecker(is_valid)
         validator = GridMotionValidator(si)
@@ -207,19 +217,24 @@ class Planner:
             planner.setRange(cfg.range_m)
         ss.setPlanner(planner)
         optimizing = cfg.planner in OPTIMIZING
+        seed_at = t0 + cfg.grid_seed_after_fraction * cfg.time_budget_s if cfg.grid_seed_after_fraction > 0 else deadline
         best, best_len = None, math.inf
         for attempt in range(1 if optimizing else cfg.restarts):
             now = time.perf_counter()
             if attempt > 0 and now - t0 > cfg.restart_budget_fraction * cfg.time_budget_s:
                 break
-            remaining = deadline - now
-            if remaining <= 0:
+            # keep a share of the budget for simplification
+            solve_s = (deadline - now) * (0.7 if cfg.simplify else 1.0)
+            if best is None:
+                solve_s = min(solve_s, seed_at - now)
+            if solve_s <= 0:
                 break
             if attempt > 0:
                 ss.clear()
-            # keep a share of the budget for simplification
-            ss.solve(remaining * (0.7 if cfg.simplify else 1.0))
+            ss.solve(solve_s)
             if not ss.haveExactSolutionPath():
+                if best is None:
+                    break
                 continue
             raw = _path_xy(ss.getSolutionPath())
             candidate = raw
@@ -233,7 +248,30 @@ class Planner:
             length = polyline_length(candidate)
             if length < best_len:
                 best, best_len = candidate, length
-        return best
+        if best is not None or cfg.grid_seed_after_fraction <= 0:
+            return best, cfg.planner
+        return self._grid_seeded(grid, si, space, start, goal, deadline), "grid_seed"
+
+    def _grid_seeded(self, grid: CostGrid, si, space, start, goal, deadline: float) -> np.ndarray | None:
+        """Grid shortest path from start to goal, shortened and smoothed by OMPL's simplifier."""
+        from ompl import geometric as og
+
+        _, cells_xy = grid_shortest_path(grid, grid.world_to_cell(np.asarray(start)),
+                                         grid.world_to_cell(np.asarray(goal)))
+        if len(cells_xy) == 0:
+            return None
+        seed_xy = np.vstack([start, cells_xy[1:-1], goal])
+        path = og.PathGeometric(si)
+        for x, y in seed_xy:
+            st = space.allocState()
+            st[0], st[1] = float(x), float(y)
+            path.append(st)
+        raw = _path_xy(path)
+        og.PathSimplifier(si).simplify(path, max(1e-3, deadline - time.perf_counter()))
+        simplified = _path_xy(path)
+        if grid.path_free(simplified):
+            return simplified
+        return raw if grid.path_free(raw) else None
 
 
 def _path_xy(path) -> np.ndarray:
