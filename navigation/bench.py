@@ -34,7 +34,7 @@ def bench_planner(grids: list[CostGrid], pairs_per_grid: int, unreachable_per_gr
     config = config or PlannerConfig()
     planner = Planner(config)
     rng = np.random.default_rng(seed)
-    plan_ms, ompl_ms, ratios, statuses = [], [], [], Counter()
+    plan_ms, ompl_ms, ratios, statuses, methods = [], [], [], Counter(), Counter()
     unreachable_ms, unreachable_statuses = [], Counter()
     failures = []
     t0 = time.perf_counter()
@@ -53,6 +53,7 @@ def bench_planner(grids: list[CostGrid], pairs_per_grid: int, unreachable_per_gr
             ref_m, _ = grid_shortest_path(grid, a, b)
             result = planner.plan(grid, start, goal)
             statuses[result.status] += 1
+            methods[result.method or result.status] += 1
             plan_ms.append(result.plan_ms)
             if result.used_ompl:
                 ompl_ms.append(result.plan_ms)
@@ -91,6 +92,7 @@ def bench_planner(grids: list[CostGrid], pairs_per_grid: int, unreachable_per_gr
         "length_ratio_p95": _pct(ratios, 95),
         "length_ratio_max": round(max(ratios), 3) if ratios else None,
         "reachable_statuses": dict(statuses),
+        "methods": dict(methods),
         "unreachable_pairs": sum(unreachable_statuses.values()),
         "unreachable_statuses": dict(unreachable_statuses),
         "unreachable_ms_max": round(max(unreachable_ms), 3) if unreachable_ms else None,

@@ -36,6 +36,7 @@ class OccupancyConfig:
     low_obstacle_z_min_m: float = 0.03   # depth points between these heights are obstacles
     low_obstacle_z_max_m: float = 1.0    # the robot's height
     floor_z_max_m: float = 0.02          # depth points below are floor: clears the low layer
+    low_obstacle_min_points: int = 2     # depth points per cell and frame to count as a hit
     depth_max_range_m: float = 3.5
 
     def __post_init__(self) -> None:
@@ -174,7 +175,14 @@ class OccupancyMap:
         obstacle = pts[(z >= cfg.low_obstacle_z_min_m) & (z <= cfg.low_obstacle_z_max_m), :2]
         floor = pts[z <= cfg.floor_z_max_m, :2]
         self.ensure_contains(np.vstack([obstacle, floor, depth.camera_xyz[None, :2]]))
-        self._apply(self.low, self._flat(floor), self._flat(obstacle))
+        # per-cell vote: depth noise scatters single floor points above z_min, so a cell is hit
+        # only with enough obstacle points and not outvoted by floor points seen in it
+        size = self.lidar.size
+        n_obs = np.bincount(self._flat(obstacle), minlength=size)
+        n_floor = np.bincount(self._flat(floor), minlength=size)
+        hit = np.flatnonzero((n_obs >= cfg.low_obstacle_min_points) & (n_obs >= n_floor))
+        seen_floor = np.flatnonzero(n_floor > n_obs)
+        self._apply(self.low, seen_floor, hit)
 
     def _flat(self, xy: np.ndarray) -> np.ndarray:
         iy, ix = self._cells(np.asarray(xy, dtype=float).reshape(-1, 2))

@@ -19,3 +19,57 @@ def cost_grid_from_free_space(free_space, inflation_radius_m: float | None = Non
     res = float(free_space.resolution)
     x0, y0 = free_space.origin_xy
     return build_cost_grid(state, (x0 - res, y0 - res), res, inflation_radius_m)
+
+
+def nav_scan(scan, range_max: float):
+    """robot_sim LiDAR scan -> navigation.Scan (same fields; NaN = no return)."""
+    from navigation.types import Scan
+
+    return Scan(angles=scan.angles, ranges=scan.ranges, range_max=range_max,
+                T_base_lidar=scan.T_base_lidar, stamp=scan.stamp)
+
+
+def depth_points_world(frame, stride: int = 4):
+    """Back-project a camera frame's depth (z-depth, optical frame, NaN invalid) into map-frame
+    points with the ESTIMATED camera pose; every `stride`-th pixel is enough for a 5 cm grid."""
+    from navigation.types import DepthPoints
+
+    depth = np.asarray(frame.depth, dtype=float)[::stride, ::stride]
+    K = np.asarray(frame.K, dtype=float)
+    v, u = np.mgrid[0:frame.depth.shape[0]:stride, 0:frame.depth.shape[1]:stride]
+    ok = np.isfinite(depth) & (depth > 0)
+    z = depth[ok]
+    x = (u[ok] - K[0, 2]) * z / K[0, 0]
+    y = (v[ok] - K[1, 2]) * z / K[1, 1]
+    T = np.asarray(frame.T_world_cam_est, dtype=float)
+    pts_cam = np.stack([x, y, z], axis=1)
+    pts_world = pts_cam @ T[:3, :3].T + T[:3, 3]
+    return DepthPoints(points_world=pts_world, camera_xyz=T[:3, 3], stamp=float(frame.stamp))
+
+
+def reachable_truth_mask(truth: CostGrid, start_xy) -> np.ndarray:
+    """Cells a robot centre can reach from start_xy on a ground-truth grid (for coverage)."""
+    from navigation.grid import free_components
+
+    labels = free_components(truth)
+    cell = truth.world_to_cell(np.asarray(start_xy, dtype=float))
+    label = labels[cell]
+    if label == 0:
+        from navigation.grid import nearest_unblocked_cell
+
+        near = nearest_unblocked_cell(truth, cell)
+        label = labels[near]
+    return labels == label
+
+
+def observed_fraction(truth: CostGrid, mask: np.ndarray, observed: CostGrid) -> float:
+    """Share of `mask` cells (on the truth grid) that the robot's map holds as free."""
+    iy, ix = np.nonzero(mask)
+    if len(iy) == 0:
+        return 0.0
+    centres = truth.cell_to_world(iy, ix)
+    oy, ox = observed.world_to_cell(centres)
+    inside = observed.inside(oy, ox)
+    seen = np.zeros(len(iy), dtype=bool)
+    seen[inside] = observed.state[oy[inside], ox[inside]] == FREE
+    return float(seen.mean())
