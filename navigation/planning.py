@@ -48,6 +48,9 @@ class PlannerConfig:
     # exact path after this share of the budget, OMPL's simplifier is seeded with the grid
     # shortest path instead (PlanResult.method says so); 0 disables the seed.
     grid_seed_after_fraction: float = 0.3
+    # OMPL has one process-wide RNG seed that can be set only before its first use; every
+    # Planner in a process must therefore ask for the same one (checked).
+    ompl_seed: int = 0
     check_step_fraction: float = 0.5    # motion checks every fraction * cell size
 
     def __post_init__(self) -> None:
@@ -100,6 +103,20 @@ def goal_problem(grid: CostGrid, x: float, y: float) -> str | None:
     if grid.blocked[cell]:
         return f"goal ({x:.2f}, {y:.2f}) is in a blocked cell"
     return None
+
+
+_OMPL_SEED: list[int] = []   # the seed given to OMPL in this process (plain int, no OMPL object)
+
+
+def _seed_ompl_once(seed: int) -> None:
+    from ompl import util as ou
+
+    if not _OMPL_SEED:
+        ou.RNG.setSeed(int(seed))
+        _OMPL_SEED.append(int(seed))
+    elif _OMPL_SEED[0] != seed:
+        raise NavigationError(f"PlannerConfig.ompl_seed {seed} differs from the seed {_OMPL_SEED[0]} OMPL "
+                              "already uses in this process (OMPL's seed can be set only once)")
 
 
 class Planner:
@@ -166,6 +183,7 @@ class Planner:
 
         cfg = self.config
         ou.setLogLevel(ou.LOG_ERROR)
+        _seed_ompl_once(cfg.ompl_seed)
         xmin, ymin, xmax, ymax = grid.extent
         space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)

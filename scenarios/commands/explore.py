@@ -135,5 +135,6 @@ def _save_png(img: np.ndarray, path: str) -> None:
     directory = os.path.dirname(os.path.abspath(path))
     os.makedirs(directory, exist_ok=True)
     tmp = os.path.join(directory, f".{os.path.basename(path)}.tmp.png")
-    Image.fromarray(img).save(tmp)
+    scale = 4  # one cell per pixel is too small to read
+    Image.fromarray(img).resize((img.shape[1] * scale, img.shape[0] * scale), Image.NEAREST).save(tmp)
     os.replace(tmp, path)
