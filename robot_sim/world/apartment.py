@@ -400,7 +400,12 @@ class Apartment:
         else:
             candidates = [s for s in self._compatible_supports(pl.category, None, exclude=pl.support.id)
                           if s.furniture_id is None or s.furniture_id != pl.support.furniture_id]
-            candidates = [candidates[int(k)] for k in rng.permutation(len(candidates))]
+            shuffled = [candidates[int(k)] for k in rng.permutation(len(candidates))]
+            # Mostly where such things belong (people put mugs back in kitchens), sometimes anywhere.
+            plausible = {r.name for r in self.rooms if any(k in pl.category.rooms for k in ROOM_OBJECT_KINDS.get(r.kind, (r.kind,)))}
+            if rng.random() < 0.7:
+                shuffled.sort(key=lambda s: s.room not in plausible)
+            candidates = shuffled
         for support in candidates:
             fp = self._try_place(pl.body, pl.category, support, rng, exclude=object_id)
             if fp is None:
