@@ -1,0 +1,269 @@
+"""Per-query metrics as small measure objects with declared dependencies (habitat-lab style).
+
+Each measure is reset at the start of a query with the ground truth needed to score it, updated
+on every control step with the robot's TRUE pose (scoring only; the robot never sees it), and
+finalised when the query ends. `MeasureSet` orders measures so that each runs after the measures it
+depends on (Success after GoalError and RobotToTarget, SPL after Success and the path lengths).
+"""
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+AABB = tuple[tuple[float, float, float], tuple[float, float, float]]
+
+
+def point_to_aabb(point: Sequence[float], aabb: AABB, dims: int = 3) -> float:
+    lo, hi = np.asarray(aabb[0][:dims]), np.asarray(aabb[1][:dims])
+    p = np.asarray(point[:dims], dtype=float)
+    return float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - p, p - hi))))
+
+
+@dataclass
+class QueryTruth:
+    """Ground truth for one query, fixed at its start (and updated if an event moves the target)."""
+
+    target_aabbs: list[AABB]
+    start_xy: tuple[float, float]
+    shortest_path_m: float  # geodesic from start to the nearest pose within the success radius
+    relocated: bool  # the target was moved / added after exploration
+
+
+@dataclass
+class QueryOutcome:
+    """What the robot produced: its 3D goal (None if it gave up) and how it got there."""
+
+    goal_xyz: tuple[float, float, float] | None = None
+    final_xy: tuple[float, float] | None = None
+    stopped: bool = False
+    time_s: float = 0.0
+    candidates_visited: int = 0
+    memory_bytes: int = 0
+    perception_fps: float = 0.0
+    reason: str = ""
+
+
+class Measure:
+    name: str = ""
+    depends_on: tuple[str, ...] = ()
+
+    def reset(self, truth: QueryTruth) -> None:
+        self.value: float | None = None
+        self.truth = truth
+
+    def update(self, true_xy: tuple[float, float]) -> None:
+        """Called every control step; most measures only need the end."""
+
+    def finish(self, outcome: QueryOutcome, done: dict[str, float | None]) -> None:
+        raise NotImplementedError
+
+
+class PathLength(Measure):
+    name = "path_length_m"
+
+    def reset(self, truth):
+        super().reset(truth)
+        self._last = truth.start_xy
+        self._total = 0.0
+
+    def update(self, true_xy):
+        self._total += math.dist(self._last, true_xy)
+        self._last = true_xy
+
+    def finish(self, outcome, done):
+        self.value = self._total
+
+
+class ShortestPath(Measure):
+    name = "shortest_path_m"
+
+    def finish(self, outcome, done):
+        self.value = self.truth.shortest_path_m
+
+
+class GoalError(Measure):
+    """Distance of the reported 3D goal from the nearest target instance's AABB (0 inside it)."""
+
+    name = "goal_error_m"
+
+    def finish(self, outcome, done):
+        if outcome.goal_xyz is None or not self.truth.target_aabbs:
+            self.value = None
+        else:
+            self.value = min(point_to_aabb(outcome.goal_xyz, a) for a in self.truth.target_aabbs)
+
+
+class RobotToTarget(Measure):
+    name = "robot_to_target_m"
+
+    def finish(self, outcome, done):
+        if outcome.final_xy is None or not self.truth.target_aabbs:
+            self.value = None
+        else:
+            self.value = min(point_to_aabb(outcome.final_xy, a, dims=2) for a in self.truth.target_aabbs)
+
+
+class Success(Measure):
+    name = "success"
+    depends_on = ("goal_error_m", "robot_to_target_m")
+
+    def __init__(self, goal_tolerance_m: float = 0.5, robot_tolerance_m: float = 1.5):
+        self.goal_tolerance_m = goal_tolerance_m
+        self.robot_tolerance_m = robot_tolerance_m
+
+    def finish(self, outcome, done):
+        g, r = done["goal_error_m"], done["robot_to_target_m"]
+        ok = outcome.stopped and g is not None and r is not None and g <= self.goal_tolerance_m and r <= self.robot_tolerance_m
+        self.value = 1.0 if ok else 0.0
+
+
+class SPL(Measure):
+    """Success weighted by (shortest path / max(shortest, travelled)), Anderson et al. 2018."""
+
+    name = "spl"
+    depends_on = ("success", "path_length_m", "shortest_path_m")
+
+    def finish(self, outcome, done):
+        s, p, l = done["success"], done["path_length_m"], done["shortest_path_m"]
+        if not s or l is None or not math.isfinite(l):
+            self.value = 0.0
+        else:
+            self.value = float(s * l / max(l, p, 1e-9))
+
+
+class _FromOutcome(Measure):
+    attribute = ""
+
+    def finish(self, outcome, done):
+        self.value = float(getattr(outcome, self.attribute))
+
+
+class TimeToGoal(_FromOutcome):
+    name, attribute = "time_s", "time_s"
+
+
+class CandidatesVisited(_FromOutcome):
+    name, attribute = "candidates_visited", "candidates_visited"
+
+
+class PerceptionFPS(_FromOutcome):
+    name, attribute = "perception_fps", "perception_fps"
+
+
+class MemoryMB(Measure):
+    name = "memory_mb"
+
+    def finish(self, outcome, done):
+        self.value = outcome.memory_bytes / 1e6
+
+
+@dataclass
+class MeasureSet:
+    measures: list[Measure] = field(default_factory=list)
+
+    @classmethod
+    def default(cls, goal_tolerance_m: float = 0.5, robot_tolerance_m: float = 1.5) -> "MeasureSet":
+        return cls([SPL(), Success(goal_tolerance_m, robot_tolerance_m), PathLength(), ShortestPath(), GoalError(),
+                    RobotToTarget(), TimeToGoal(), CandidatesVisited(), MemoryMB(), PerceptionFPS()])
+
+    def __post_init__(self) -> None:
+        self.measures = self._ordered(self.measures)
+
+    @staticmethod
+    def _ordered(measures: list[Measure]) -> list[Measure]:
+        by_name = {m.name: m for m in measures}
+        order, state = [], {}
+
+        def visit(m: Measure) -> None:
+            if state.get(m.name) == "done":
+                return
+            if state.get(m.name) == "visiting":
+                raise ValueError(f"measure dependency cycle at {m.name!r}")
+            state[m.name] = "visiting"
+            for dep in m.depends_on:
+                if dep not in by_name:
+                    raise ValueError(f"measure {m.name!r} depends on missing measure {dep!r}")
+                visit(by_name[dep])
+            state[m.name] = "done"
+            order.append(m)
+
+        for m in measures:
+            visit(m)
+        return order
+
+    def reset(self, truth: QueryTruth) -> None:
+        for m in self.measures:
+            m.reset(truth)
+
+    def update(self, true_xy: tuple[float, float]) -> None:
+        for m in self.measures:
+            m.update(true_xy)
+
+    def finish(self, outcome: QueryOutcome) -> dict[str, float | None]:
+        done: dict[str, float | None] = {}
+        for m in self.measures:
+            m.finish(outcome, done)
+            done[m.name] = m.value
+        return done
+
+
+def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolution: float,
+                        start_xy: tuple[float, float], target_aabbs: list[AABB], radius_m: float) -> float:
+    """Shortest 8-connected path length on the ground-truth free grid from start to any free cell within
+    `radius_m` of a target AABB (in the plane). Infinite when no such cell is reachable."""
+    ny, nx = free.shape
+    ys = origin_xy[1] + (np.arange(ny) + 0.5) * resolution
+    xs = origin_xy[0] + (np.arange(nx) + 0.5) * resolution
+    gx, gy = np.meshgrid(xs, ys)
+    goal = np.zeros_like(free)
+    for (lo, hi) in target_aabbs:
+        dx = np.maximum(0, np.maximum(lo[0] - gx, gx - hi[0]))
+        dy = np.maximum(0, np.maximum(lo[1] - gy, gy - hi[1]))
+        goal |= np.hypot(dx, dy) <= radius_m
+    goal &= free
+    sy, sx = int((start_xy[1] - origin_xy[1]) // resolution), int((start_xy[0] - origin_xy[0]) // resolution)
+    if not (0 <= sy < ny and 0 <= sx < nx) or not goal.any():
+        return math.inf
+    dist = np.full(free.shape, np.inf)
+    dist[sy, sx] = 0.0
+    heap = [(0.0, sy, sx)]
+    steps = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
+             (-1, -1, math.sqrt(2)), (-1, 1, math.sqrt(2)), (1, -1, math.sqrt(2)), (1, 1, math.sqrt(2))]
+    while heap:
+        d, y, x = heapq.heappop(heap)
+        if d > dist[y, x]:
+            continue
+        if goal[y, x]:
+            return d * resolution
+        for dy_, dx_, c in steps:
+            yy, xx = y + dy_, x + dx_
+            if 0 <= yy < ny and 0 <= xx < nx and (free[yy, xx] or (yy == sy and xx == sx)):
+                nd = d + c
+                if nd < dist[yy, xx]:
+                    dist[yy, xx] = nd
+                    heapq.heappush(heap, (nd, yy, xx))
+    return math.inf
+
+
+def summarise(records: list[dict]) -> dict:
+    """Success rate, SPL and goal error over query records; also split static / relocated."""
+    def block(rs: list[dict]) -> dict:
+        errors = [r["goal_error_m"] for r in rs if r.get("goal_error_m") is not None]
+        return {
+            "queries": len(rs),
+            "success_rate": round(float(np.mean([r["success"] for r in rs])), 4) if rs else None,
+            "spl": round(float(np.mean([r["spl"] for r in rs])), 4) if rs else None,
+            "mean_goal_error_m": round(float(np.mean(errors)), 4) if errors else None,
+            "mean_candidates_visited": round(float(np.mean([r["candidates_visited"] for r in rs])), 3) if rs else None,
+            "mean_time_s": round(float(np.mean([r["time_s"] for r in rs])), 2) if rs else None,
+        }
+
+    out = block(records)
+    out["episodes"] = len({r["episode"] for r in records})
+    out["static"] = block([r for r in records if not r["relocated"]])
+    out["relocated"] = block([r for r in records if r["relocated"]])
+    return out
