@@ -1,0 +1,96 @@
+"""Write the built-in evaluation suites `scenarios/suites/{static,dynamic}/*.yaml`.
+
+Each file is one apartment (episode) with 10 queries chosen by seed from the objects really in it:
+plain names, synonyms, colour-qualified names (targeting that one object), descriptions
+("something to drink coffee from") and reference-image queries. The dynamic suite also moves
+objects after exploration and between / during queries, so that some targets are relocated.
+
+    python tools/make_suites.py
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from robot_sim.world import ApartmentConfig, assets, build_apartment
+
+SUITES = Path(__file__).resolve().parents[1] / "scenarios" / "suites"
+STATIC = [(101, "two_room"), (102, "studio"), (103, "corridor"), (104, "two_room"), (105, "studio")]
+DYNAMIC = [(201, "two_room"), (202, "studio"), (203, "corridor"), (204, "two_room"), (205, "studio")]
+QUERIES_PER_EPISODE = 10
+KINDS = ["name", "name", "synonym", "colour", "description", "image", "name", "colour", "synonym", "image"]
+
+
+def _queries(apt, rng: np.random.Generator) -> list[dict]:
+    by_category: dict[str, list] = {}
+    for o in apt.registry:
+        by_category.setdefault(o.category, []).append(o)
+    categories = sorted(by_category)
+    picked = [categories[int(k)] for k in rng.permutation(len(categories))[:QUERIES_PER_EPISODE]]
+    queries = []
+    for kind, name in zip(KINDS, picked):
+        cat = assets.category(name)
+        instances = by_category[name]
+        q: dict = {"kind": kind, "target": {"category": name}}
+        if kind == "name":
+            q["text"] = name
+        elif kind == "synonym":
+            q["text"] = cat.synonyms[int(rng.integers(len(cat.synonyms)))]
+        elif kind == "description":
+            q["text"] = cat.description
+        elif kind == "colour":
+            obj = instances[int(rng.integers(len(instances)))]
+            q["text"] = f"the {obj.colour} {name}"
+            q["target"] = {"object": obj.id}
+        elif kind == "image":
+            obj = instances[int(rng.integers(len(instances)))]
+            q["image"] = {"category": name, "variant": obj.variant, "seed": int(rng.integers(1000))}
+        queries.append(q)
+    return queries
+
+
+def _dynamic_events(apt, queries: list[dict], rng: np.random.Generator) -> list[dict]:
+    """Three targets move after exploration; one more before query 6 and one 5 s into query 8."""
+    def target_object(q: dict) -> str:
+        if "object" in q["target"]:
+            return q["target"]["object"]
+        return sorted(o.id for o in apt.registry.by_category(q["target"]["category"]))[0]
+
+    events = []
+    order = [int(k) for k in rng.permutation(len(queries))]
+    after_exploration = [i for i in order if i not in (6, 8)][:3]
+    for i in after_exploration:
+        events.append({"action": "move", "at": "after_exploration", "object": target_object(queries[i]), "seed": int(rng.integers(1000))})
+    events.append({"action": "move", "at": "before_query", "query": 6, "object": target_object(queries[6]), "seed": int(rng.integers(1000))})
+    events.append({"action": "move", "at": "during_query", "query": 8, "after_s": 5.0, "object": target_object(queries[8]),
+                   "seed": int(rng.integers(1000))})
+    return events
+
+
+def write(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(data, sort_keys=False, width=120))
+    os.replace(tmp, path)
+
+
+def main() -> None:
+    for suite, episodes in (("static", STATIC), ("dynamic", DYNAMIC)):
+        folder = SUITES / suite
+        folder.mkdir(parents=True, exist_ok=True)
+        for seed, template in episodes:
+            rng = np.random.default_rng([seed, 77])
+            with build_apartment(ApartmentConfig(seed=seed, template=template)) as apt:
+                queries = _queries(apt, rng)
+                data = {"name": f"{suite}-{seed}-{template}", "world": {"seed": seed, "template": template},
+                        "queries": queries}
+                if suite == "dynamic":
+                    data["events"] = _dynamic_events(apt, queries, rng)
+            write(folder / f"{seed}_{template}.yaml", data)
+            print(f"wrote {folder / f'{seed}_{template}.yaml'}")
+
+
+if __name__ == "__main__":
+    main()
