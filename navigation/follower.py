@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -52,15 +53,17 @@ class FollowerConfig:
 
 @dataclass(frozen=True)
 class FollowCommand:
+    """A wheel command (m/s, rad/s) with the status that produced it."""
+
     v: float
     w: float
     status: str
     reason: str = ""
+    TERMINAL: ClassVar[frozenset] = frozenset({REACHED, BLOCKED, STUCK})
 
     @property
     def done(self) -> bool:
-        return self.status in (REACHED, BLOCKED, STUCK)
-
+        return self.status in self.TERMINAL
 
 
 class PathFollower:

@@ -67,20 +67,20 @@ class CostGrid:
         iy, ix = self.world_to_cell(np.array([x, y]))
         return bool(self.inside(iy, ix))
 
-    def blocked_at(self, xy) -> np.ndarray:
-        """Blocked lookup for points (..., 2); outside the grid counts as blocked."""
+    def _lookup(self, layer: np.ndarray, xy, outside):
         iy, ix = self.world_to_cell(xy)
         ok = self.inside(iy, ix)
-        out = np.ones(np.shape(iy), dtype=bool)
-        out[ok] = self.blocked[iy[ok], ix[ok]]
+        out = np.full(np.shape(iy), outside, dtype=layer.dtype)
+        out[ok] = layer[iy[ok], ix[ok]]
         return out
 
+    def blocked_at(self, xy) -> np.ndarray:
+        """Blocked lookup for points (..., 2); outside the grid counts as blocked."""
+        return self._lookup(self.blocked, xy, True)
+
     def clearance_at(self, xy) -> np.ndarray:
-        iy, ix = self.world_to_cell(xy)
-        ok = self.inside(iy, ix)
-        out = np.zeros(np.shape(iy), dtype=float)
-        out[ok] = self.clearance_m[iy[ok], ix[ok]]
-        return out
+        """Clearance lookup for points (..., 2); 0 outside the grid."""
+        return self._lookup(self.clearance_m, xy, 0.0)
 
     def segment_free(self, a, b) -> bool:
         """Whether the straight segment a->b stays in unblocked cells, sampled at res/2."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from navigation.errors import NavigationError
-from navigation.follower import BLOCKED, REACHED, RECOVERING, STUCK, FollowerConfig, PathFollower
+from navigation.follower import BLOCKED, REACHED, RECOVERING, STUCK, FollowCommand, FollowerConfig, PathFollower
 from navigation.grid import CostGrid
 from navigation.occupancy import OccupancyConfig, OccupancyMap
 from navigation.planning import Planner, PlannerConfig, PlanResult, goal_problem
@@ -35,16 +35,10 @@ class NavigatorConfig:
     escape_timeout_s: float = 6.0
 
 
-@dataclass(frozen=True)
-class NavCommand:
-    v: float
-    w: float
-    status: str
-    reason: str = ""
+class NavCommand(FollowCommand):
+    """The navigator's command; done once a goal is reached, unreachable or stuck."""
 
-    @property
-    def done(self) -> bool:
-        return self.status in TERMINAL
+    TERMINAL = TERMINAL
 
 
 @dataclass
