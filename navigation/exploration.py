@@ -105,7 +105,7 @@ class FrontierExplorer:
     config: ExplorationConfig = field(default_factory=ExplorationConfig)
     failed: list[np.ndarray] = field(default_factory=list)
 
-    def next_goal(self, grid: CostGrid, robot_pose) -> Pose2D | None:
+    def next_goal(self, grid: CostGrid, robot_pose, camera_seen: np.ndarray | None = None) -> Pose2D | None:
         """None when no reachable frontier is left: exploration is complete."""
         pose = as_pose(robot_pose, "robot_pose")
         frontiers = find_frontiers(grid, pose.xy, self.config, self.failed)
@@ -116,7 +116,7 @@ class FrontierExplorer:
         yaw = math.atan2(heading[1], heading[0]) if np.hypot(*heading) > 1e-6 else pose.yaw
         return Pose2D(float(f.goal_xy[0]), float(f.goal_xy[1]), yaw)
 
-    def goal_spent(self, grid: CostGrid, goal_xy) -> bool:
+    def goal_spent(self, grid: CostGrid, goal_xy, camera_seen: np.ndarray | None = None) -> bool:
         """The frontier around the goal has been seen already (switch goals early)."""
         mask = frontier_mask(grid)
         r = int(math.ceil(self.config.revealed_radius_m / grid.resolution))
@@ -140,20 +140,110 @@ class WaypointExplorer:
         if not self.waypoints:
             raise NavigationError("WaypointExplorer needs at least one waypoint")
 
-    def next_goal(self, grid: CostGrid, robot_pose) -> Pose2D | None:
+    def next_goal(self, grid: CostGrid, robot_pose, camera_seen: np.ndarray | None = None) -> Pose2D | None:
         if self.index >= len(self.waypoints):
             return None
         self.index += 1
         return self.waypoints[self.index - 1]
 
-    def goal_spent(self, grid: CostGrid, goal_xy) -> bool:
+    def goal_spent(self, grid: CostGrid, goal_xy, camera_seen: np.ndarray | None = None) -> bool:
         return False
 
     def mark_failed(self, goal_xy) -> None:
         """A scripted waypoint that failed is skipped, and the next one follows."""
 
 
-EXPLORERS = {"frontier": FrontierExplorer, "waypoints": WaypointExplorer}
+@dataclass(frozen=True)
+class CameraCoverageConfig:
+    min_unseen_cells: int = 60           # unseen patches smaller than this (0.15 m^2) are ignored
+    view_distance_m: float = 2.2         # stand this far from the patch: a downward-pitched camera
+                                         # misses the floor close in front (~1.7 m on the D435i mast)
+    spent_fraction: float = 0.8          # a patch is done once this share of it has been seen
+    max_attempts: int = 2                # visits to a patch before it counts as unseeable
+    same_patch_m: float = 0.5            # patch centres closer than this are the same patch
+
+
+@dataclass
+class CameraCoverageExplorer:
+    """LiDAR frontiers first (the map), then free patches the depth camera has not seen yet, so
+    that a pre-explore run also gives the memory pictures of every room, not just a map."""
+
+    config: ExplorationConfig = field(default_factory=ExplorationConfig)
+    camera: CameraCoverageConfig = field(default_factory=CameraCoverageConfig)
+    failed: list[np.ndarray] = field(default_factory=list)
+    _frontiers: FrontierExplorer | None = None
+    _target_cells: np.ndarray | None = None
+    _attempted: list[np.ndarray] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self._frontiers = FrontierExplorer(self.config, self.failed)
+
+    def next_goal(self, grid: CostGrid, robot_pose, camera_seen: np.ndarray | None = None) -> Pose2D | None:
+        goal = self._frontiers.next_goal(grid, robot_pose)
+        self._target_cells = None
+        if goal is not None or camera_seen is None:
+            return goal
+        if camera_seen.shape != grid.shape:
+            raise NavigationError(f"camera_seen {camera_seen.shape} does not match the grid {grid.shape}")
+        pose = as_pose(robot_pose, "robot_pose")
+        unseen = (grid.state == FREE) & ~camera_seen
+        labels, n = ndimage.label(unseen, structure=_SQUARE)
+        if n == 0:
+            return None
+        sizes = np.bincount(labels.ravel())
+        start = grid.world_to_cell(pose.xy)
+        if grid.blocked[start]:
+            _, (iy, ix) = ndimage.distance_transform_edt(grid.blocked, return_indices=True)
+            start = (int(iy[start]), int(ix[start]))
+        dist = geodesic_distance(grid, start)
+        failed = np.array(self.failed, dtype=float).reshape(-1, 2)
+        best = None
+        for k in np.flatnonzero(sizes >= self.camera.min_unseen_cells):
+            if k == 0:
+                continue
+            cells = np.argwhere(labels == k)
+            centre = grid.cell_to_world(*cells.mean(axis=0))
+            if sum(np.hypot(*(c - centre)) < self.camera.same_patch_m for c in self._attempted) >= self.camera.max_attempts:
+                continue
+            # stand on a reachable cell about view_distance from the patch, nearest by path
+            ring = np.abs(np.hypot(*(grid.cell_to_world(*np.indices(grid.shape)) - centre).transpose(2, 0, 1))
+                          - self.camera.view_distance_m) <= 2 * grid.resolution
+            options = ring & np.isfinite(dist) & ~grid.blocked
+            if len(failed):
+                xy = grid.cell_to_world(*np.indices(grid.shape))
+                near_failed = np.min(np.linalg.norm(xy[..., None, :] - failed, axis=-1), axis=-1) < self.config.failed_radius_m
+                options &= ~near_failed
+            if not options.any():
+                options = np.isfinite(dist) & ~grid.blocked & (labels == k)
+                if not options.any():
+                    continue
+            d = np.where(options, dist, np.inf)
+            cell = np.unravel_index(np.argmin(d), d.shape)
+            score = self.config.gain_weight * min(len(cells) * grid.resolution ** 2, self.config.gain_cap_m) \
+                - self.config.distance_weight * float(d[cell])
+            if best is None or score > best[0]:
+                best = (score, cell, centre, cells)
+        if best is None:
+            return None
+        _, cell, centre, cells = best
+        xy = grid.cell_to_world(*cell)
+        self._target_cells = cells
+        self._attempted.append(centre)
+        return Pose2D(float(xy[0]), float(xy[1]), math.atan2(centre[1] - xy[1], centre[0] - xy[0]))
+
+    def goal_spent(self, grid: CostGrid, goal_xy, camera_seen: np.ndarray | None = None) -> bool:
+        if self._target_cells is None:
+            return self._frontiers.goal_spent(grid, goal_xy)
+        if camera_seen is None or camera_seen.shape != grid.shape:
+            return False  # the map grew: cell indices moved; let the navigator finish this goal
+        iy, ix = self._target_cells[:, 0], self._target_cells[:, 1]
+        return bool(camera_seen[iy, ix].mean() >= self.camera.spent_fraction)
+
+    def mark_failed(self, goal_xy) -> None:
+        self.failed.append(np.asarray(goal_xy, dtype=float))
+
+
+EXPLORERS = {"frontier": FrontierExplorer, "camera": CameraCoverageExplorer, "waypoints": WaypointExplorer}
 
 
 @dataclass
@@ -171,7 +261,7 @@ class ExplorationSession:
     """
 
     def __init__(self, navigator, explorer=None, reselect_period_s: float = 1.0,
-                 max_consecutive_failures: int = 6) -> None:
+                 max_consecutive_failures: int = 6, use_goal_yaw: bool = False) -> None:
         from navigation.navigator import NavCommand
 
         self._NavCommand = NavCommand
@@ -179,6 +269,7 @@ class ExplorationSession:
         self.explorer = explorer or FrontierExplorer()
         self.reselect_period_s = reselect_period_s
         self.max_consecutive_failures = max_consecutive_failures
+        self.use_goal_yaw = use_goal_yaw    # turn to face the target at each goal (camera coverage)
         self.stats = ExplorationStats()
         self.status = "exploring"
         self.reason = ""
@@ -192,8 +283,11 @@ class ExplorationSession:
         if self.status != "exploring":
             return self._NavCommand(0.0, 0.0, self.status, self.reason)
         if self._goal is not None and nav.status in ("reached", "unreachable", "stuck"):
-            if nav.status == "reached" or self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy):
+            spent = self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen)
+            if nav.status == "reached" or spent:
                 self._failures_in_row = 0
+                if not spent:  # arrived and still unseen: do not offer the same goal again
+                    self.explorer.mark_failed(self._goal.xy)
             elif nav.goal_blocked:
                 # a frontier goal that turned out blocked once the unknown beyond it was seen
                 # has done its job: progress, not a failure; just never offer it again
@@ -209,11 +303,11 @@ class ExplorationSession:
             return self._NavCommand(0.0, 0.0, self.status, self.reason)
         if self._goal is not None and t - self._last_check >= self.reselect_period_s:
             self._last_check = t
-            if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy):
+            if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen):
                 self.stats.early_switches += 1
                 self._goal = None
         if self._goal is None:
-            goal = self.explorer.next_goal(nav.map.cost_grid(), pose)
+            goal = self.explorer.next_goal(nav.map.cost_grid(), pose, nav.map.camera_seen)
             if goal is None:
                 nav.cancel()
                 self.status, self.reason = "done", "no reachable frontier left"
@@ -221,5 +315,5 @@ class ExplorationSession:
             self.stats.goals += 1
             self._goal = goal
             self._last_check = t
-            nav.set_goal(goal, use_yaw=False)
+            nav.set_goal(goal, use_yaw=self.use_goal_yaw)
         return nav.step(pose, t)

@@ -64,6 +64,8 @@ class OccupancyMap:
         n = int(math.ceil(2 * half / res))
         self.lidar = np.zeros((n, n), dtype=np.float32)
         self.low = np.zeros((n, n), dtype=np.float32)
+        # cells the depth camera has seen (floor or obstacle): what the memory has pictures of
+        self.camera_seen = np.zeros((n, n), dtype=bool)
         self.version = 0
         self._cached: CostGrid | None = None
         self._cached_version = -1
@@ -105,18 +107,23 @@ class OccupancyMap:
         pad = ((pad_bottom, pad_top), (pad_left, pad_right))
         self.lidar = np.pad(self.lidar, pad)
         self.low = np.pad(self.low, pad)
+        self.camera_seen = np.pad(self.camera_seen, pad)
         self.origin_xy = (x0 - pad_left * res, y0 - pad_bottom * res)
         self.version += 1
 
     # ---------------------------------------------------------------- updates
     def _apply(self, layer: np.ndarray, free_idx: np.ndarray, hit_idx: np.ndarray) -> None:
-        """One miss per cell passed and one hit per cell hit per sweep; hits win over passes."""
+        """One miss per cell passed and one hit per cell hit per sweep; hits win over passes.
+        (Boolean masks instead of np.unique: a sweep has ~10^5 samples, a map ~10^5 cells.)"""
         cfg = self.config
         flat = layer.reshape(-1)
-        free_idx = np.setdiff1d(np.unique(free_idx), hit_idx, assume_unique=False)
-        hit_idx = np.unique(hit_idx)
-        flat[free_idx] = np.maximum(flat[free_idx] + cfg.l_miss, cfg.l_min)
-        flat[hit_idx] = np.minimum(flat[hit_idx] + cfg.l_hit, cfg.l_max)
+        hit = np.zeros(flat.size, dtype=bool)
+        hit[hit_idx] = True
+        passed = np.zeros(flat.size, dtype=bool)
+        passed[free_idx] = True
+        passed &= ~hit
+        flat[passed] = np.maximum(flat[passed] + cfg.l_miss, cfg.l_min)
+        flat[hit] = np.minimum(flat[hit] + cfg.l_hit, cfg.l_max)
         self.version += 1
 
     def integrate_scan(self, scan: Scan, base_pose) -> None:
@@ -158,7 +165,7 @@ class OccupancyMap:
         gx, gy = np.meshgrid(g, g)
         inside = gx ** 2 + gy ** 2 <= r * r
         pts = base_pose.xy + np.stack([gx[inside], gy[inside]], axis=1)
-        idx = np.unique(self._flat(pts))
+        idx = self._flat(pts)
         for layer in (self.lidar, self.low):
             flat = layer.reshape(-1)
             flat[idx] = np.minimum(flat[idx], cfg.free_below - 1e-3)
@@ -183,6 +190,7 @@ class OccupancyMap:
         hit = np.flatnonzero((n_obs >= cfg.low_obstacle_min_points) & (n_obs >= n_floor))
         seen_floor = np.flatnonzero(n_floor > n_obs)
         self._apply(self.low, seen_floor, hit)
+        self.camera_seen.reshape(-1)[np.flatnonzero(n_obs + n_floor)] = True
 
     def _flat(self, xy: np.ndarray) -> np.ndarray:
         iy, ix = self._cells(np.asarray(xy, dtype=float).reshape(-1, 2))

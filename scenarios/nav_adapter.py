@@ -62,14 +62,17 @@ def reachable_truth_mask(truth: CostGrid, start_xy) -> np.ndarray:
     return labels == label
 
 
-def observed_fraction(truth: CostGrid, mask: np.ndarray, observed: CostGrid) -> float:
-    """Share of `mask` cells (on the truth grid) that the robot's map holds as free."""
+def observed_fraction(truth: CostGrid, mask: np.ndarray, observed: CostGrid,
+                      seen: np.ndarray | None = None) -> float:
+    """Share of `mask` cells (on the truth grid) that the robot's map holds as free, or, with
+    `seen` (a bool layer on the observed grid, e.g. cells the camera saw), that are marked there."""
     iy, ix = np.nonzero(mask)
     if len(iy) == 0:
         return 0.0
     centres = truth.cell_to_world(iy, ix)
     oy, ox = observed.world_to_cell(centres)
     inside = observed.inside(oy, ox)
-    seen = np.zeros(len(iy), dtype=bool)
-    seen[inside] = observed.state[oy[inside], ox[inside]] == FREE
-    return float(seen.mean())
+    layer = observed.state == FREE if seen is None else seen
+    hit = np.zeros(len(iy), dtype=bool)
+    hit[inside] = layer[oy[inside], ox[inside]]
+    return float(hit.mean())

@@ -13,11 +13,12 @@ from dataclasses import replace
 
 import numpy as np
 
-from navigation.exploration import ExplorationSession, FrontierExplorer
+from navigation.exploration import EXPLORERS, ExplorationSession
 from navigation.navigator import Navigator, NavigatorConfig
 from navigation.occupancy import OccupancyConfig, render_map_rgb
 from navigation.types import Pose2D
 from scenarios.commands._args import non_negative_int, positive_float
+from scenarios.errors import ScenarioError
 from scenarios.nav_adapter import (cost_grid_from_free_space, depth_points_world, nav_scan, observed_fraction,
                                    reachable_truth_mask)
 
@@ -32,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--template", default=None, help="apartment template (default: the world's default)")
     p.add_argument("--max-sim-s", type=positive_float, default=480.0, help="simulated time limit (s)")
     p.add_argument("--no-camera", action="store_true", help="LiDAR only (no low-obstacle marking)")
+    p.add_argument("--explorer", default="frontier", choices=[n for n in EXPLORERS if n != "waypoints"],
+                   help="frontier: until the LiDAR map is complete; camera: then also until the depth "
+                        "camera has seen every free patch (pictures for the memory)")
     p.add_argument("--map", metavar="FILE.png", help="save the final occupancy map")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
 
@@ -63,7 +67,9 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
                                                 w_max=min(1.5, base.max_angular_velocity)))
     start = Pose2D.from_matrix(rig.estimated_T_world_base(), "estimated pose")
     nav = Navigator(nav_cfg, start_xy=start.xy)
-    session = ExplorationSession(nav, FrontierExplorer())
+    if args.explorer == "camera" and args.no_camera:
+        raise ScenarioError("--explorer camera needs the camera (drop --no-camera)")
+    session = ExplorationSession(nav, EXPLORERS[args.explorer](), use_goal_yaw=args.explorer == "camera")
     last_scan = last_frame = None
     trace_est, trace_true = [], []
     wall0 = time.perf_counter()
@@ -96,6 +102,7 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
     reachable = reachable_truth_mask(truth, apt.spawn_pose[:2])
     grid = nav.map.cost_grid()
     coverage = observed_fraction(truth, reachable, grid)
+    camera_coverage = observed_fraction(truth, reachable, grid, nav.map.camera_seen)
     true_xy = np.array(trace_true) if trace_true else np.empty((0, 2))
     path_len = float(np.sum(np.linalg.norm(np.diff(true_xy, axis=0), axis=1))) if len(true_xy) > 1 else 0.0
     T_true = rig.true_pose()
@@ -109,6 +116,8 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
         "coverage": round(coverage, 4),
         "coverage_definition": "share of ground-truth cells reachable by the robot centre from the spawn "
                                "(inflation %.3f m) that the robot's map holds as free" % occ_cfg.inflation_radius_m,
+        "camera_coverage": round(camera_coverage, 4),
+        "explorer": args.explorer,
         "sim_time_s": round(sim_s, 2),
         "wall_time_s": round(wall_s, 2),
         "path_length_m": round(path_len, 2),

@@ -43,13 +43,30 @@ class World:
 
     def scan(self, pose: Pose2D, n_rays: int = 180, range_max: float = 6.0) -> Scan:
         angles = np.linspace(-math.pi, math.pi, n_rays, endpoint=False)
-        t = np.arange(0.0, range_max, self.resolution / 4)
+        t = np.arange(0.0, range_max, self.resolution / 2)
         theta = pose.yaw + angles
         pts = pose.xy + np.stack([np.cos(theta), np.sin(theta)], 1)[:, None, :] * t[None, :, None]
         hit = self.occupied_at(pts)
         first = np.argmax(hit, axis=1)
         ranges = np.where(hit.any(axis=1), t[first], np.nan)
         return Scan(angles=angles, ranges=ranges, range_max=range_max, stamp=0.0)
+
+    def depth(self, pose: Pose2D, hfov_deg: float = 69.0, near: float = 1.7, far: float = 3.5):
+        """A forward depth camera: floor points it sees between near and far, and two points
+        up the face of the first obstacle on each ray (world frame)."""
+        from navigation.types import DepthPoints
+
+        angles = pose.yaw + np.radians(np.linspace(-hfov_deg / 2, hfov_deg / 2, 70))
+        t = np.arange(0.0, far, self.resolution / 2)
+        dirs = np.stack([np.cos(angles), np.sin(angles)], 1)
+        pts = pose.xy + dirs[:, None, :] * t[None, :, None]
+        hit = self.occupied_at(pts)
+        first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), len(t))
+        floor = pts[(t[None, :] >= near) & (np.arange(len(t))[None, :] < first[:, None])]
+        faces = pts[np.arange(len(angles))[first < len(t)], first[first < len(t)]]
+        xyz = [np.column_stack([floor, np.zeros(len(floor))])]
+        xyz += [np.column_stack([faces, np.full(len(faces), z)]) for z in (0.3, 0.35)]
+        return DepthPoints(np.vstack(xyz), camera_xyz=(pose.x, pose.y, 1.1))
 
     def truth_cost_grid(self, inflation: float = 0.275):
         state = np.where(self.occupied, OCCUPIED, FREE).astype(np.int8)

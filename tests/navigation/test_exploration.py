@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from navigation.errors import NavigationError
-from navigation.exploration import (ExplorationSession, FrontierExplorer, WaypointExplorer, find_frontiers,
-                                    frontier_mask)
+from navigation.exploration import (CameraCoverageExplorer, ExplorationSession, FrontierExplorer, WaypointExplorer,
+                                    find_frontiers, frontier_mask)
 from navigation.grid import FREE, free_components
 from navigation.navigator import Navigator
 from navigation.occupancy import OccupancyMap
@@ -32,31 +32,47 @@ def test_frontiers_are_free_cells_next_to_unknown_clustered_and_scored():
     assert g2 is None or np.hypot(*(g2.xy - g1.xy)) >= explorer.config.failed_radius_m
 
 
-def test_frontier_exploration_covers_a_synthetic_apartment_without_collisions():
-    world = apartment(2, width_m=7.0, height_m=5.0)
+def explore(world: World, explorer, camera: bool, max_t: float = 400.0):
     truth = world.truth_cost_grid()
     roomiest = np.unravel_index(np.argmax(np.where(truth.blocked, -1.0, truth.clearance_m)), truth.shape)
     start = Pose2D(*truth.cell_to_world(*roomiest), 0.0)
     nav = Navigator(start_xy=start.xy)
-    session = ExplorationSession(nav)
+    session = ExplorationSession(nav, explorer, use_goal_yaw=camera)
     robot = Unicycle(start)
-    t, dt, collisions = 0.0, 0.1, 0
-    while t < 400.0:
-        nav.observe_scan(world.scan(robot.pose, n_rays=180, range_max=5.0), robot.pose)
+    t, dt, collisions, k = 0.0, 0.1, 0, 0
+    while t < max_t:
+        if k % 2 == 0:  # 5 Hz sensors
+            nav.observe_scan(world.scan(robot.pose, n_rays=120, range_max=5.0), robot.pose)
+        if camera and k % 2 == 0:
+            nav.observe_depth(world.depth(robot.pose))
         cmd = session.step(robot.pose, t)
         if session.status != "exploring":
             break
         robot.step(cmd.v, cmd.w, dt)
         collisions += world.collides(robot.pose)
         t += dt
-    assert session.status == "done", session.reason
-    # coverage of the truly reachable free area (robot-centre reachable, seen as free)
+        k += 1
     labels = free_components(truth)
     reachable = labels == labels[truth.world_to_cell(start.xy)]
     grid = nav.map.cost_grid()
     iy, ix = np.nonzero(reachable)
-    seen = grid.state[grid.world_to_cell(truth.cell_to_world(iy, ix))] == FREE
-    assert seen.mean() >= 0.95
+    cells = grid.world_to_cell(truth.cell_to_world(iy, ix))
+    return session, grid.state[cells] == FREE, nav.map.camera_seen[cells], collisions
+
+
+def test_frontier_exploration_covers_a_synthetic_apartment_without_collisions():
+    session, seen_free, _, collisions = explore(apartment(2, width_m=7.0, height_m=5.0), FrontierExplorer(), False)
+    assert session.status == "done", session.reason
+    # coverage of the truly reachable free area (robot-centre reachable, seen as free)
+    assert seen_free.mean() >= 0.95
+    assert collisions == 0
+
+
+def test_camera_coverage_explorer_shows_the_camera_every_free_patch():
+    world = apartment(2, width_m=7.0, height_m=5.0)
+    session, seen_free, camera_seen, collisions = explore(world, CameraCoverageExplorer(), True, max_t=600.0)
+    assert session.status == "done", session.reason
+    assert seen_free.mean() >= 0.95 and camera_seen.mean() >= 0.9
     assert collisions == 0
 
 
