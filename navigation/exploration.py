@@ -9,7 +9,7 @@ import numpy as np
 from scipy import ndimage
 
 from navigation.errors import NavigationError
-from navigation.grid import FREE, UNKNOWN, CostGrid, free_components, geodesic_distance
+from navigation.grid import FREE, UNKNOWN, CostGrid, free_components, geodesic_distance, nearest_unblocked_cell
 from navigation.types import Pose2D, as_pose
 
 _CROSS = ndimage.generate_binary_structure(2, 1)
@@ -42,6 +42,18 @@ class Frontier:
     score: float
 
 
+def _search_start(grid: CostGrid, robot_xy) -> tuple[int, int]:
+    """The robot's cell, or the nearest free one when it stands in inflation (the navigator
+    backs it out there first)."""
+    robot_xy = np.asarray(robot_xy, dtype=float)
+    start = grid.world_to_cell(robot_xy)
+    if not grid.inside(*start):
+        raise NavigationError(f"robot ({robot_xy[0]:.2f}, {robot_xy[1]:.2f}) is outside the map")
+    if grid.blocked[start]:
+        return nearest_unblocked_cell(grid, start) or start
+    return start
+
+
 def frontier_mask(grid: CostGrid) -> np.ndarray:
     """Known-free cells with an unknown 4-neighbour."""
     unknown = grid.state == UNKNOWN
@@ -57,13 +69,7 @@ def find_frontiers(grid: CostGrid, robot_xy, config: ExplorationConfig | None = 
     labels, n = ndimage.label(mask, structure=_SQUARE)
     if n == 0:
         return []
-    start = grid.world_to_cell(robot_xy)
-    if not grid.inside(*start):
-        raise NavigationError(f"robot ({robot_xy[0]:.2f}, {robot_xy[1]:.2f}) is outside the map")
-    if grid.blocked[start]:
-        # plan from the nearest free cell: the navigator backs the robot out first
-        _, (iy, ix) = ndimage.distance_transform_edt(grid.blocked, return_indices=True)
-        start = (int(iy[start]), int(ix[start]))
+    start = _search_start(grid, robot_xy)
     component = free_components(grid)
     reach_label = component[start]
     dist = geodesic_distance(grid, start)
@@ -191,10 +197,7 @@ class CameraCoverageExplorer:
         if n == 0:
             return None
         sizes = np.bincount(labels.ravel())
-        start = grid.world_to_cell(pose.xy)
-        if grid.blocked[start]:
-            _, (iy, ix) = ndimage.distance_transform_edt(grid.blocked, return_indices=True)
-            start = (int(iy[start]), int(ix[start]))
+        start = _search_start(grid, pose.xy)
         dist = geodesic_distance(grid, start)
         failed = np.array(self.failed, dtype=float).reshape(-1, 2)
         best = None
