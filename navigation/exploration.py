@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from navigation.candidate_goal import CandidateGoalConfig, candidate_goal
 from navigation.errors import NavigationError
 from navigation.grid import FREE, UNKNOWN, CostGrid, free_components, geodesic_distance, nearest_unblocked_cell
 from navigation.types import Pose2D, as_pose
@@ -133,6 +134,10 @@ class FrontierExplorer:
     def mark_failed(self, goal_xy) -> None:
         self.failed.append(np.asarray(goal_xy, dtype=float))
 
+    def mark_visited(self, goal_xy) -> None:
+        """Reached, yet the frontier is still there: standing here again would not help."""
+        self.mark_failed(goal_xy)
+
 
 @dataclass
 class WaypointExplorer:
@@ -158,6 +163,9 @@ class WaypointExplorer:
     def mark_failed(self, goal_xy) -> None:
         """A scripted waypoint that failed is skipped, and the next one follows."""
 
+    def mark_visited(self, goal_xy) -> None:
+        """Scripted waypoints are visited once anyway."""
+
 
 @dataclass(frozen=True)
 class CameraCoverageConfig:
@@ -165,6 +173,8 @@ class CameraCoverageConfig:
     view_distance_m: float = 2.2         # stand this far from the patch: a downward-pitched camera
                                          # misses the floor close in front (~1.7 m on the D435i mast)
     spent_fraction: float = 0.8          # a patch is done once this share of it has been seen
+    min_view_distance_m: float = 1.6     # ...and never closer than this
+    view_search_radius_m: float = 1.5    # how far from the ideal viewpoint a free one may be
     max_attempts: int = 2                # visits to a patch before it counts as unseeable
     same_patch_m: float = 0.5            # patch centres closer than this are the same patch
 
@@ -199,40 +209,49 @@ class CameraCoverageExplorer:
         sizes = np.bincount(labels.ravel())
         start = _search_start(grid, pose.xy)
         dist = geodesic_distance(grid, start)
-        failed = np.array(self.failed, dtype=float).reshape(-1, 2)
+        view_cfg = CandidateGoalConfig(max_radius_m=self.camera.view_search_radius_m,
+                                       min_view_distance_m=self.camera.min_view_distance_m)
         best = None
         for k in np.flatnonzero(sizes >= self.camera.min_unseen_cells):
             if k == 0:
                 continue
             cells = np.argwhere(labels == k)
-            centre = grid.cell_to_world(*cells.mean(axis=0))
-            if sum(np.hypot(*(c - centre)) < self.camera.same_patch_m for c in self._attempted) >= self.camera.max_attempts:
+            cells_xy = grid.cell_to_world(cells[:, 0], cells[:, 1])
+            # look at the patch's edge nearest the robot: each view then eats into the patch from
+            # the near side, so a large patch shrinks view by view instead of being aimed at its
+            # (possibly hidden, or outside an L-shaped patch) centre again
+            # (cells right around the robot are in the camera's blind zone: skip those)
+            d_robot = np.linalg.norm(cells_xy - pose.xy, axis=1)
+            d_robot = np.where(d_robot >= self.camera.min_view_distance_m, d_robot, np.inf)
+            if not np.isfinite(d_robot).any():
                 continue
-            # stand on a reachable cell about view_distance from the patch, nearest by path
-            ring = np.abs(np.hypot(*(grid.cell_to_world(*np.indices(grid.shape)) - centre).transpose(2, 0, 1))
-                          - self.camera.view_distance_m) <= 2 * grid.resolution
-            options = ring & np.isfinite(dist) & ~grid.blocked
-            if len(failed):
-                xy = grid.cell_to_world(*np.indices(grid.shape))
-                near_failed = np.min(np.linalg.norm(xy[..., None, :] - failed, axis=-1), axis=-1) < self.config.failed_radius_m
-                options &= ~near_failed
-            if not options.any():
-                options = np.isfinite(dist) & ~grid.blocked & (labels == k)
-                if not options.any():
-                    continue
-            d = np.where(options, dist, np.inf)
-            cell = np.unravel_index(np.argmin(d), d.shape)
+            target = cells_xy[np.argmin(d_robot)]
+            if sum(np.hypot(*(c - target)) < self.camera.same_patch_m for c in self._attempted) >= self.camera.max_attempts:
+                continue
+            # ideal viewpoint: view_distance short of the target, coming from the robot's side
+            away = pose.xy - target
+            norm = float(np.hypot(*away))
+            direction = away / norm if norm > 1e-6 else np.array([1.0, 0.0])
+            ideal = target + self.camera.view_distance_m * direction
+            view = candidate_goal(grid, Pose2D(float(ideal[0]), float(ideal[1]), math.atan2(-direction[1], -direction[0])),
+                                  robot_xy=pose.xy, look_at_xy=target, config=view_cfg)
+            if view.pose is None:
+                continue
+            if any(np.hypot(*(f - view.pose.xy)) < self.config.failed_radius_m for f in self.failed):
+                continue
+            path_m = float(dist[grid.world_to_cell(view.pose.xy)])
+            if not math.isfinite(path_m):
+                continue
             score = self.config.gain_weight * min(len(cells) * grid.resolution ** 2, self.config.gain_cap_m) \
-                - self.config.distance_weight * float(d[cell])
+                - self.config.distance_weight * path_m
             if best is None or score > best[0]:
-                best = (score, cell, centre, cells)
+                best = (score, view.pose, target, cells)
         if best is None:
             return None
-        _, cell, centre, cells = best
-        xy = grid.cell_to_world(*cell)
+        _, goal, target, cells = best
         self._target_cells = cells
-        self._attempted.append(centre)
-        return Pose2D(float(xy[0]), float(xy[1]), math.atan2(centre[1] - xy[1], centre[0] - xy[0]))
+        self._attempted.append(target)
+        return goal
 
     def goal_spent(self, grid: CostGrid, goal_xy, camera_seen: np.ndarray | None = None) -> bool:
         if self._target_cells is None:
@@ -244,6 +263,12 @@ class CameraCoverageExplorer:
 
     def mark_failed(self, goal_xy) -> None:
         self.failed.append(np.asarray(goal_xy, dtype=float))
+
+    def mark_visited(self, goal_xy) -> None:
+        """A viewpoint reached without seeing the whole patch: the patch's attempt count already
+        limits retries; a frontier goal is handled like the frontier explorer does."""
+        if self._target_cells is None:
+            self._frontiers.mark_visited(goal_xy)
 
 
 EXPLORERS = {"frontier": FrontierExplorer, "camera": CameraCoverageExplorer, "waypoints": WaypointExplorer}
@@ -290,7 +315,7 @@ class ExplorationSession:
             if nav.status == "reached" or spent:
                 self._failures_in_row = 0
                 if not spent:  # arrived and still unseen: do not offer the same goal again
-                    self.explorer.mark_failed(self._goal.xy)
+                    self.explorer.mark_visited(self._goal.xy)
             elif nav.goal_blocked:
                 # a frontier goal that turned out blocked once the unknown beyond it was seen
                 # has done its job: progress, not a failure; just never offer it again
