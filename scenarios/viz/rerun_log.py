@@ -69,3 +69,130 @@ def log_image(rec: rr.RecordingStream, entity: str, image: np.ndarray, static: b
 
 def log_event(rec: rr.RecordingStream, text: str, level: str = "INFO") -> None:
     rec.log(EVENTS, rr.TextLog(text, level=level))
+
+
+# ---- live streams of an episode (plain arrays in, so other packages never import rerun) ------
+ROBOT_TRUE = "world/robot/true"
+ROBOT_EST = "world/robot/estimated"
+TRAJ_TRUE = "world/trajectory/true"
+TRAJ_EST = "world/trajectory/estimated"
+CAMERA = "world/robot/camera"
+LIDAR = "world/lidar/scan"
+OCCUPANCY = "world/map/occupancy"
+MEMORY_CELLS = "world/memory/cells"
+CANDIDATES = "world/candidates"
+PLAN = "world/plan"
+GOAL = "world/goal"
+METRICS = "metrics"
+
+
+def set_time(rec: rr.RecordingStream, sim_time_s: float) -> None:
+    rec.set_time("sim_time", duration=float(sim_time_s))
+
+
+def log_pose(rec: rr.RecordingStream, entity: str, T_world_base: np.ndarray) -> None:
+    rec.log(entity, rr.Transform3D(translation=T_world_base[:3, 3], mat3x3=T_world_base[:3, :3]))
+
+
+def log_trajectory(rec: rr.RecordingStream, entity: str, xy: np.ndarray, colour: tuple[int, int, int]) -> None:
+    if len(xy) >= 2:
+        pts = np.column_stack([xy, np.full(len(xy), 0.02)])
+        rec.log(entity, rr.LineStrips3D([pts], colors=[colour]))
+
+
+def log_camera(rec: rr.RecordingStream, K: np.ndarray, T_world_cam: np.ndarray, rgb: np.ndarray, depth: np.ndarray | None,
+               masks: np.ndarray | None = None) -> None:
+    """Pinhole at the camera entity links the 2D images to 3D (camera optical frame: RDF)."""
+    h, w = rgb.shape[:2]
+    rec.log(CAMERA, rr.Transform3D(translation=T_world_cam[:3, 3], mat3x3=T_world_cam[:3, :3]))
+    rec.log(CAMERA, rr.Pinhole(image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.3))
+    rec.log(f"{CAMERA}/rgb", rr.Image(rgb))
+    if depth is not None:
+        rec.log(f"{CAMERA}/depth", rr.DepthImage(np.nan_to_num(depth, nan=0.0).astype(np.float32), meter=1.0))
+    if masks is not None:
+        labels = np.zeros((h, w), dtype=np.uint16)
+        for i, m in enumerate(masks):
+            labels[m] = i + 1
+        rec.log(f"{CAMERA}/masks", rr.SegmentationImage(labels))
+
+
+def log_scan(rec: rr.RecordingStream, points_world_xy: np.ndarray, z: float) -> None:
+    pts = np.column_stack([points_world_xy, np.full(len(points_world_xy), z)])
+    rec.log(LIDAR, rr.Points3D(pts, colors=[(255, 60, 60)], radii=0.015))
+
+
+def log_occupancy(rec: rr.RecordingStream, image_rgb: np.ndarray, origin_xy: tuple[float, float], resolution: float) -> None:
+    """The map as an image on the floor plane: row 0 is the lowest y."""
+    h, w = image_rgb.shape[:2]
+    rec.log(OCCUPANCY, rr.Image(image_rgb))
+    rec.log(f"{OCCUPANCY}/extent", rr.Boxes3D(centers=[[origin_xy[0] + w * resolution / 2, origin_xy[1] + h * resolution / 2, 0.0]],
+                                              half_sizes=[[w * resolution / 2, h * resolution / 2, 0.0]], colors=[(90, 90, 90)]))
+
+
+def log_occupancy_points(rec: rr.RecordingStream, occupied_xy: np.ndarray) -> None:
+    pts = np.column_stack([occupied_xy, np.zeros(len(occupied_xy))])
+    rec.log(f"{OCCUPANCY}/occupied", rr.Points3D(pts, colors=[(30, 30, 30)], radii=0.025))
+
+
+def _score_colours(scores: np.ndarray) -> np.ndarray:
+    s = np.asarray(scores, dtype=float)
+    if len(s) == 0:
+        return np.zeros((0, 3), dtype=np.uint8)
+    t = (s - s.min()) / max(1e-9, s.max() - s.min())
+    return np.column_stack([255 * t, 60 + 120 * (1 - np.abs(t - 0.5) * 2), 255 * (1 - t)]).astype(np.uint8)
+
+
+def log_memory_cells(rec: rr.RecordingStream, cells_xy: np.ndarray, cell_size: float, scores: np.ndarray | None = None) -> None:
+    """Memory grid cells, coloured by the current query's scores (blue low, red high)."""
+    if len(cells_xy) == 0:
+        rec.log(MEMORY_CELLS, rr.Clear(recursive=False))
+        return
+    centres = np.column_stack([cells_xy, np.full(len(cells_xy), 0.01)])
+    colours = _score_colours(scores) if scores is not None else [(120, 120, 200)]
+    rec.log(MEMORY_CELLS, rr.Boxes3D(centers=centres, half_sizes=[[cell_size / 2, cell_size / 2, 0.005]], colors=colours,
+                                     fill_mode="solid"))
+
+
+def log_candidates(rec: rr.RecordingStream, xy: np.ndarray, scores: np.ndarray, visit_order: list[int]) -> None:
+    if len(xy) == 0:
+        rec.log(CANDIDATES, rr.Clear(recursive=False))
+        return
+    rank = {idx: k for k, idx in enumerate(visit_order)}
+    labels = [f"#{rank.get(i, -1) + 1} s={scores[i]:.2f}" for i in range(len(xy))]
+    pts = np.column_stack([xy, np.full(len(xy), 0.1)])
+    rec.log(CANDIDATES, rr.Points3D(pts, labels=labels, colors=_score_colours(scores), radii=0.08))
+    ordered = pts[[i for i in visit_order if i < len(pts)]]
+    if len(ordered) >= 2:
+        rec.log(f"{CANDIDATES}/order", rr.LineStrips3D([ordered], colors=[(255, 200, 0)]))
+
+
+def log_plan(rec: rr.RecordingStream, path_xy: np.ndarray | None) -> None:
+    if path_xy is None or len(path_xy) < 2:
+        rec.log(PLAN, rr.Clear(recursive=False))
+        return
+    rec.log(PLAN, rr.LineStrips3D([np.column_stack([path_xy, np.full(len(path_xy), 0.05)])], colors=[(0, 200, 90)], radii=0.02))
+
+
+def log_goal(rec: rr.RecordingStream, points: np.ndarray, aabb_lo: np.ndarray, aabb_hi: np.ndarray, label: str) -> None:
+    rec.log(f"{GOAL}/points", rr.Points3D(points, colors=[(255, 0, 255)], radii=0.01))
+    rec.log(f"{GOAL}/aabb", rr.Boxes3D(centers=[(aabb_lo + aabb_hi) / 2], half_sizes=[(aabb_hi - aabb_lo) / 2], labels=[label],
+                                       colors=[(255, 0, 255)]))
+
+
+def log_scalar(rec: rr.RecordingStream, name: str, value: float) -> None:
+    rec.log(f"{METRICS}/{name}", rr.Scalars(float(value)))
+
+
+def blueprint():
+    """Fixed layout: 3D world left, camera RGB / depth / masks right, events and metrics below."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(name="world", origin="world"), rrb.TextLogView(name="events", origin=EVENTS),
+                         row_shares=[3, 1]),
+            rrb.Vertical(rrb.Spatial2DView(name="rgb + masks", origin=CAMERA, contents=[f"{CAMERA}/rgb", f"{CAMERA}/masks"]),
+                         rrb.Spatial2DView(name="depth", origin=f"{CAMERA}/depth"),
+                         rrb.TimeSeriesView(name="metrics", origin=METRICS)),
+            column_shares=[3, 2]),
+        collapse_panels=True)
