@@ -1,0 +1,192 @@
+"""FalhConfig: the single source of every FALH default, with the reason for each value.
+
+Presets are named configs; `config_from_dict` overrides fields by name (YAML scenarios) and
+refuses unknown fields, naming them, so a typo never silently keeps a default.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from falh.errors import FalhError
+
+
+def _check(condition: bool, name: str, message: str) -> None:
+    if not condition:
+        raise FalhError(f"{name}: {message}")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    # Backend names (see falh.perception registries). Until issue 5 registers the learned models
+    # (prompt-free detector, box-guided SAM, FastSAM-like segmenter, CLIP-like encoders), the only
+    # backends are the deterministic test doubles, so they are the defaults; issue 5 replaces
+    # these five names and nothing else.
+    box_proposer: str = "test-component-boxes"
+    box_segmenter: str = "test-box-fill"
+    full_segmenter: str = "test-connected-components"
+    image_encoder: str = "test-color-encoder"
+    text_encoder: str = "test-color-text-encoder"
+    detector: str = "test-color-detector"
+    # 384 = output width of the small CLIP/SigLIP-class encoders issue 5 targets; the memory
+    # budget (bench) is sized for it.
+    feature_dim: int = 384
+    # Equation (1) merge. IoU 0.5: the reference's duplicate threshold; a full-image mask
+    # overlapping a kept mask by half is the same object seen by two proposers.
+    merge_iou_threshold: float = 0.5
+    # Boundary check on one-pixel dilations: a full-image mask whose (dilated) contour lies
+    # mostly on kept contours is a re-segmentation of kept parts (e.g. the union of two kept
+    # objects) even when its IoU with each one is low. 0.5 = more than half of its contour.
+    merge_boundary_overlap_max: float = 0.5
+    # The reference drops full-image masks with more than 0.8 of their area inside box masks:
+    # they only repeat extents the box path already covers.
+    merge_inside_box_max: float = 0.8
+    # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
+    min_mask_area_px: int = 64
+    # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
+    # while keeping every plausible object.
+    max_masks_per_frame: int = 32
+
+    def __post_init__(self) -> None:
+        _check(self.feature_dim > 0, "perception.feature_dim", "must be > 0")
+        for name in ("merge_iou_threshold", "merge_boundary_overlap_max", "merge_inside_box_max"):
+            _check(0.0 <= getattr(self, name) <= 1.0, f"perception.{name}", "must be in [0, 1]")
+        _check(self.min_mask_area_px >= 1, "perception.min_mask_area_px", "must be >= 1")
+        _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class MemoryConfig:
+    # 0.5 m cells (the reference README's grid): about the robot's footprint, so one cell holds
+    # one standpoint; the launch file's 0.05 m makes nearly every frame a new entry and
+    # defeats the overwrite policy's memory bound.
+    cell_size_m: float = 0.5
+    # 8 yaw bins of 45 deg: narrower than the D435i's 69 deg horizontal FOV, so adjacent bins
+    # overlap and no heading is unrepresented, while views facing away from each other in
+    # one cell do not overwrite each other. 1 = the paper's pure (x, y) cells.
+    yaw_bins: int = 8
+    # The latest-frame queue: 1 = process only the newest frame (the reference's policy);
+    # older frames are stale once a newer pose is available.
+    queue_size: int = 1
+
+    def __post_init__(self) -> None:
+        _check(math.isfinite(self.cell_size_m) and self.cell_size_m > 0, "memory.cell_size_m", "must be > 0")
+        _check(self.yaw_bins >= 1, "memory.yaw_bins", "must be >= 1")
+        _check(self.queue_size >= 1, "memory.queue_size", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    # Top-5 candidates (the reference): retrieval Top-3 is 0.625 in the paper, so 5 covers most
+    # successes while keeping the exact visit-order solver trivially cheap.
+    top_k: int = 5
+    # lambda in score units per metre of travel. Cosine scores of CLIP-like encoders span
+    # ~0.1-0.35, so 0.05/m makes 1 m of extra travel worth 0.05 of score: a 2 m detour is
+    # accepted for a clearly better match, a 10 m one is not.
+    lambda_per_m: float = 0.05
+    # K <= 8: exact Held-Karp (2^8 * 8^2 steps, well under a millisecond); beyond, heuristic.
+    exact_max_k: int = 8
+
+    def __post_init__(self) -> None:
+        _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
+        _check(math.isfinite(self.lambda_per_m) and self.lambda_per_m > 0, "localizer.lambda_per_m", "must be > 0")
+        _check(1 <= self.exact_max_k <= 12, "localizer.exact_max_k", "must be in [1, 12] (2^K states)")
+
+
+@dataclass(frozen=True)
+class LiftConfig:
+    # D435i useful depth range (the reference's [0.1, 10] m): nearer is inside the minimum
+    # range, farther is too noisy to place a goal.
+    depth_min_m: float = 0.1
+    depth_max_m: float = 10.0
+    # One 3x3 erosion drops boundary pixels whose depth mixes object and background.
+    erode_px: int = 1
+    # Clustering radius 2 cm (the reference's DBSCAN eps): smaller than gaps between an object
+    # and the wall behind it, larger than pixel spacing on the object up to a few metres.
+    cluster_radius_m: float = 0.02
+    cluster_min_points: int = 5
+    # 5000 points (the reference) are plenty for a centroid/AABB and keep clustering fast.
+    max_points: int = 5000
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.depth_min_m < self.depth_max_m, "lift.depth_min_m", "need 0 <= depth_min_m < depth_max_m")
+        _check(self.erode_px >= 0, "lift.erode_px", "must be >= 0")
+        _check(self.cluster_radius_m > 0, "lift.cluster_radius_m", "must be > 0")
+        _check(self.cluster_min_points >= 1, "lift.cluster_min_points", "must be >= 1")
+        _check(self.max_points >= 1, "lift.max_points", "must be >= 1")
+
+
+@dataclass(frozen=True)
+class FineSearchConfig:
+    # The reference trusts the open-vocabulary detector's box only at score >= 0.5; below, its
+    # boxes are guesses and the prompt-free path is the better evidence.
+    detector_confidence: float = 0.5
+    # tau = 0.15 (the reference's acceptance cosine): text-image cosines of CLIP-like encoders
+    # rarely exceed ~0.35, so a higher tau rejects true matches.
+    tau: float = 0.15
+    lift: LiftConfig = field(default_factory=LiftConfig)
+
+    def __post_init__(self) -> None:
+        _check(0.0 <= self.detector_confidence <= 1.0, "fine_search.detector_confidence", "must be in [0, 1]")
+        _check(-1.0 <= self.tau <= 1.0, "fine_search.tau", "must be in [-1, 1] (a cosine)")
+
+
+@dataclass(frozen=True)
+class FalhConfig:
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    memory: MemoryConfig = field(default_factory=MemoryConfig)
+    localizer: LocalizerConfig = field(default_factory=LocalizerConfig)
+    fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
+
+
+PRESETS: dict[str, FalhConfig] = {
+    "default": FalhConfig(),
+    # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
+    "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
+    # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
+    "fast": FalhConfig(
+        perception=PerceptionConfig(max_masks_per_frame=16),
+        memory=MemoryConfig(yaw_bins=4),
+        fine_search=FineSearchConfig(lift=LiftConfig(max_points=2000)),
+    ),
+}
+
+
+def preset(name: str) -> FalhConfig:
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise FalhError(f"unknown FALH preset {name!r}; valid presets: {', '.join(sorted(PRESETS))}") from None
+
+
+def _override(base: Any, data: Mapping[str, Any], path: str) -> Any:
+    if not isinstance(data, Mapping):
+        raise FalhError(f"{path or 'config'}: expected a mapping, got {type(data).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(base)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        where = path or "config"
+        raise FalhError(f"{where}: unknown field(s) {', '.join(unknown)}; valid: {', '.join(fields)}")
+    changes: dict[str, Any] = {}
+    for key, value in data.items():
+        current = getattr(base, key)
+        name = f"{path}.{key}" if path else key
+        if dataclasses.is_dataclass(current):
+            changes[key] = _override(current, value, name)
+            continue
+        expected = type(current)
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not expected:
+            raise FalhError(f"{name}: expected {expected.__name__}, got {type(value).__name__} {value!r}")
+        changes[key] = value
+    return dataclasses.replace(base, **changes)
+
+
+def config_from_dict(data: Mapping[str, Any], base: str | FalhConfig = "default") -> FalhConfig:
+    """Apply overrides by field name on top of a preset (or a given config)."""
+    start = preset(base) if isinstance(base, str) else base
+    return _override(start, data, "")

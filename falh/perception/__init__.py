@@ -1,0 +1,27 @@
+"""Perception front end: backend interfaces + registries, equation (1) merge, tight crops and
+the pipeline. Importing it registers the deterministic "test-*" doubles."""
+from falh.perception import doubles as _doubles  # noqa: F401  (registers the test doubles)
+from falh.perception.interfaces import (
+    BOX_PROPOSERS,
+    BOX_SEGMENTERS,
+    DETECTORS,
+    FULL_SEGMENTERS,
+    IMAGE_ENCODERS,
+    TEXT_ENCODERS,
+    BoxGuidedSegmenter,
+    BoxProposer,
+    BoxSet,
+    FullImageSegmenter,
+    ImageEncoder,
+    MaskSet,
+    OpenVocabDetector,
+    TextEncoder,
+)
+from falh.perception.merge import MergedMasks, merge_masks
+from falh.perception.pipeline import PerceptionPipeline, PerceptionResult
+
+__all__ = [
+    "BOX_PROPOSERS", "BOX_SEGMENTERS", "DETECTORS", "FULL_SEGMENTERS", "IMAGE_ENCODERS", "TEXT_ENCODERS",
+    "BoxGuidedSegmenter", "BoxProposer", "BoxSet", "FullImageSegmenter", "ImageEncoder", "MaskSet",
+    "OpenVocabDetector", "TextEncoder", "MergedMasks", "merge_masks", "PerceptionPipeline", "PerceptionResult",
+]

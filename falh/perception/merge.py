@@ -1,0 +1,95 @@
+"""Equation (1): Merge^{box |> full}(M_box, M_full).
+
+Box-driven masks take precedence; full-image masks only complete missing extents. A full mask
+is kept only if (a) its IoU with every kept mask is below the threshold, (b) its contour does
+not mostly lie on kept contours (both contours thickened by a one-pixel dilation, so a one-pixel
+misalignment still counts as overlap), and (c) not most of its area already lies inside box
+masks. Box masks are deduplicated among themselves by IoU only (mask-level NMS).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from falh.config import PerceptionConfig
+
+_KERNEL3 = np.ones((3, 3), np.uint8)
+
+SOURCE_BOX = "box"
+SOURCE_FULL = "full"
+
+
+@dataclass(frozen=True)
+class MergedMasks:
+    masks: np.ndarray  # (N, H, W) bool
+    sources: tuple[str, ...]  # SOURCE_BOX or SOURCE_FULL per mask
+    scores: np.ndarray  # (N,) the proposing backend's score
+
+
+def dilated_boundary(mask: np.ndarray) -> np.ndarray:
+    """The mask's inner contour, dilated by one pixel (a 3-pixel-wide band)."""
+    m = mask.astype(np.uint8)
+    contour = m & (1 - cv2.erode(m, _KERNEL3, borderType=cv2.BORDER_CONSTANT, borderValue=0))
+    return cv2.dilate(contour, _KERNEL3).astype(bool)
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.count_nonzero(a | b)
+    return np.count_nonzero(a & b) / union if union else 0.0
+
+
+def merge_masks(
+    box_masks: np.ndarray,
+    box_scores: np.ndarray,
+    full_masks: np.ndarray,
+    full_scores: np.ndarray,
+    config: PerceptionConfig,
+) -> MergedMasks:
+    height, width = (box_masks if len(box_masks) else full_masks).shape[1:]
+    kept: list[np.ndarray] = []
+    sources: list[str] = []
+    scores: list[float] = []
+    min_area = config.min_mask_area_px
+
+    for idx in np.argsort(-np.asarray(box_scores), kind="stable"):
+        mask = box_masks[idx]
+        if np.count_nonzero(mask) < min_area:
+            continue
+        if any(iou(mask, other) >= config.merge_iou_threshold for other in kept):
+            continue
+        kept.append(mask)
+        sources.append(SOURCE_BOX)
+        scores.append(float(box_scores[idx]))
+
+    box_union = np.zeros((height, width), bool)
+    contour_union = np.zeros((height, width), bool)
+    for mask in kept:
+        box_union |= mask
+        contour_union |= dilated_boundary(mask)
+
+    # Larger full masks first at equal score: they complete extents; fragments come after.
+    full_areas = full_masks.reshape(len(full_masks), -1).sum(axis=1) if len(full_masks) else np.zeros(0)
+    order = np.lexsort((-full_areas, -np.asarray(full_scores))) if len(full_masks) else []
+    for idx in order:
+        mask = full_masks[idx]
+        area = int(full_areas[idx])
+        if area < min_area:
+            continue
+        if any(iou(mask, other) >= config.merge_iou_threshold for other in kept):
+            continue
+        if np.count_nonzero(mask & box_union) / area > config.merge_inside_box_max:
+            continue
+        contour = dilated_boundary(mask)
+        contour_px = np.count_nonzero(contour)
+        if contour_px and np.count_nonzero(contour & contour_union) / contour_px >= config.merge_boundary_overlap_max:
+            continue
+        kept.append(mask)
+        sources.append(SOURCE_FULL)
+        scores.append(float(full_scores[idx]))
+        contour_union |= contour
+
+    kept = kept[: config.max_masks_per_frame]
+    stacked = np.stack(kept) if kept else np.zeros((0, height, width), bool)
+    return MergedMasks(stacked, tuple(sources[: len(kept)]), np.asarray(scores[: len(kept)], dtype=np.float64))

@@ -1,0 +1,83 @@
+"""The prompt-free perception front end: proposals -> equation (1) merge -> tight crops ->
+image features. Shared by the memory thread and by fine search's fallback path, so both see
+exactly the same masks for the same frame."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from falh.config import PerceptionConfig
+from falh.errors import FalhError
+from falh.frames import RGBDFrame
+from falh.perception.crops import tight_crop
+from falh.perception.interfaces import (
+    BOX_PROPOSERS,
+    BOX_SEGMENTERS,
+    FULL_SEGMENTERS,
+    IMAGE_ENCODERS,
+    BoxGuidedSegmenter,
+    BoxProposer,
+    FullImageSegmenter,
+    ImageEncoder,
+    check_features,
+    check_masks,
+)
+from falh.perception.merge import merge_masks
+
+
+@dataclass(frozen=True)
+class PerceptionResult:
+    masks: np.ndarray  # (N, H, W) bool, equation (1) output
+    features: np.ndarray  # (N, D) float32, unit norm, row i encodes tight_crop(masks[i])
+    sources: tuple[str, ...]
+    scores: np.ndarray
+
+
+class PerceptionPipeline:
+    def __init__(
+        self,
+        config: PerceptionConfig,
+        box_proposer: BoxProposer,
+        box_segmenter: BoxGuidedSegmenter,
+        full_segmenter: FullImageSegmenter,
+        image_encoder: ImageEncoder,
+    ) -> None:
+        self.config = config
+        self.box_proposer = box_proposer
+        self.box_segmenter = box_segmenter
+        self.full_segmenter = full_segmenter
+        self.image_encoder = image_encoder
+
+    @classmethod
+    def from_config(cls, config: PerceptionConfig) -> "PerceptionPipeline":
+        return cls(
+            config,
+            BOX_PROPOSERS.create(config.box_proposer, config),
+            BOX_SEGMENTERS.create(config.box_segmenter, config),
+            FULL_SEGMENTERS.create(config.full_segmenter, config),
+            IMAGE_ENCODERS.create(config.image_encoder, config),
+        )
+
+    @property
+    def feature_dim(self) -> int:
+        return self.image_encoder.dim
+
+    def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
+        crops = [tight_crop(frame.rgb, m) for m in masks]
+        features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
+        return check_features(features, len(crops), self.feature_dim, "image encoder")
+
+    def __call__(self, frame: RGBDFrame) -> PerceptionResult:
+        boxes = self.box_proposer.propose(frame)
+        if len(boxes):
+            box_masks = check_masks(self.box_segmenter.segment_boxes(frame, boxes.boxes), frame.shape, "box segmenter")
+            if len(box_masks) != len(boxes):
+                raise FalhError(f"box segmenter returned {len(box_masks)} masks for {len(boxes)} boxes")
+        else:
+            box_masks = np.zeros((0, *frame.shape), bool)
+        full = self.full_segmenter.segment(frame)
+        full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
+        merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
+        features = self.encode_masks(frame, merged.masks)
+        return PerceptionResult(merged.masks, features, merged.sources, merged.scores)
