@@ -1,0 +1,252 @@
+"""Coarse localization (paper III-B): query -> t, equation (3) scores, top-K cells, and the
+visit order of equation (4).
+
+Equation (4) is implemented literally as the cost of an ordering pi of the K candidates,
+    J(pi) = sum_k ( lambda * Dist(p_pi(k-1), p_pi(k)) - s_pi(k) ),   p_pi(0) = robot pose.
+Over complete orderings the sum of -s is the same for every pi, so pi* is the shortest open path
+from the robot through the K candidates: the scores act through *which* K cells are candidates
+(top-K by s) and through the online refresh, and J still reports the paper's value. The greedy
+heuristic (next stop minimising lambda*Dist - s) is where s changes the order; local search then
+only shortens the path. Dist is planar Euclidean unless a callable (e.g. planner path length)
+is given.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from falh.config import LocalizerConfig
+from falh.errors import FalhError
+from falh.geometry import Pose2D
+from falh.memory import CellKey, MemorySnapshot
+from falh.perception.interfaces import ImageEncoder, TextEncoder, check_features
+
+Distance = Callable[[Pose2D, Pose2D], float]
+
+
+def euclidean(a: Pose2D, b: Pose2D) -> float:
+    return a.distance_to(b)
+
+
+@dataclass(frozen=True)
+class Query:
+    """A text query or a reference-image crop (h, w, 3) uint8; the paper treats both alike."""
+
+    text: str | None = None
+    image: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if (self.text is None) == (self.image is None):
+            raise FalhError("query: give exactly one of text or image")
+        if self.text is not None and (not isinstance(self.text, str) or not self.text.strip()):
+            raise FalhError("query: empty text")
+        if self.image is not None:
+            img = np.asarray(self.image)
+            if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8 or img.shape[0] == 0 or img.shape[1] == 0:
+                raise FalhError(f"query: image must be a non-empty (h, w, 3) uint8 crop, got {img.shape} {img.dtype}")
+
+    @property
+    def is_text(self) -> bool:
+        return self.text is not None
+
+
+@dataclass(frozen=True)
+class EncodedQuery:
+    """t, computed once per query so online refreshes do not re-run the encoder."""
+
+    query: Query
+    vector: np.ndarray  # (D,) float32 unit norm
+
+
+QueryLike = Query | EncodedQuery | str | np.ndarray
+
+
+def as_query(query: QueryLike) -> Query | EncodedQuery:
+    if isinstance(query, (Query, EncodedQuery)):
+        return query
+    if isinstance(query, str):
+        return Query(text=query)
+    if isinstance(query, np.ndarray):
+        return Query(image=query)
+    raise FalhError(f"query: expected text, an image crop or a Query, got {type(query).__name__}")
+
+
+def encode_query(query: QueryLike, image_encoder: ImageEncoder, text_encoder: TextEncoder) -> EncodedQuery:
+    """t = phi_T(q_text) or phi_I(c_ref)."""
+    q = as_query(query)
+    if isinstance(q, EncodedQuery):
+        return q
+    if q.is_text:
+        t = check_features(text_encoder.encode_texts([q.text]), 1, text_encoder.dim, "text encoder")
+    else:
+        t = check_features(image_encoder.encode_images([np.asarray(q.image)]), 1, image_encoder.dim, "image encoder")
+    return EncodedQuery(q, t[0])
+
+
+@dataclass(frozen=True)
+class Candidate:
+    key: CellKey
+    pose: Pose2D  # where the view was taken: the navigation target (position + heading)
+    T_world_cam: np.ndarray
+    score: float  # s_i of equation (3)
+    rank: int  # 0 = best score
+    stamp: float
+
+
+@dataclass(frozen=True)
+class VisitPlan:
+    candidates: tuple[Candidate, ...]  # in visit order
+    cost: float  # J(pi) of equation (4); 0.0 when empty
+    method: str  # "exact", "heuristic" or "empty"
+    memory_version: int
+
+
+# ---- equation (4) solvers ------------------------------------------------------------------
+def step_costs(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[float], lam: float,
+               distance: Distance = euclidean) -> tuple[np.ndarray, np.ndarray]:
+    """C0[j] = lambda*Dist(start, p_j) - s_j and C[i, j] = lambda*Dist(p_i, p_j) - s_j."""
+    k = len(poses)
+    s = np.asarray(scores, dtype=np.float64)
+
+    def dist(a: Pose2D, b: Pose2D, what: str) -> float:
+        d = float(distance(a, b))
+        if not np.isfinite(d) or d < 0:
+            raise FalhError(f"distance {what} is {d}; drop unreachable candidates before ordering")
+        return d
+
+    if distance is euclidean:
+        xy = np.array([[p.x, p.y] for p in poses]).reshape(k, 2)
+        D0 = np.hypot(xy[:, 0] - start.x, xy[:, 1] - start.y)
+        D = np.hypot(xy[:, None, 0] - xy[None, :, 0], xy[:, None, 1] - xy[None, :, 1])
+    else:
+        D0 = np.array([dist(start, p, f"start->{j}") for j, p in enumerate(poses)])
+        D = np.zeros((k, k))
+        for i, j in itertools.permutations(range(k), 2):
+            D[i, j] = dist(poses[i], poses[j], f"{i}->{j}")
+    return lam * D0 - s, lam * D - s[None, :]
+
+
+def order_cost(order: Sequence[int], C0: np.ndarray, C: np.ndarray) -> float:
+    """J(pi) for a complete ordering."""
+    if len(order) == 0:
+        return 0.0
+    idx = np.asarray(order)
+    return float(C0[idx[0]] + C[idx[:-1], idx[1:]].sum())
+
+
+def held_karp(C0: np.ndarray, C: np.ndarray) -> list[int]:
+    """Exact argmin of J over all K! orderings by dynamic programming over subsets (open path),
+    vectorised per (subset size, last stop): O(2^K K^2) work in K^2 numpy steps."""
+    k = len(C0)
+    full = 1 << k
+    dp = np.full((full, k), np.inf)
+    parent = np.full((full, k), -1, dtype=np.int64)
+    for j in range(k):
+        dp[1 << j, j] = C0[j]
+    subsets = np.arange(full)
+    popcount = np.array([bin(m).count("1") for m in range(full)])
+    for size in range(2, k + 1):
+        layer = subsets[popcount == size]
+        for j in range(k):
+            sel = layer[(layer >> j) & 1 == 1]
+            cand = dp[sel ^ (1 << j)] + C[:, j]
+            best = np.argmin(cand, axis=1)
+            dp[sel, j] = cand[np.arange(len(sel)), best]
+            parent[sel, j] = best
+    order = [int(np.argmin(dp[full - 1]))]
+    mask = full - 1
+    while parent[mask, order[-1]] >= 0:
+        prev = int(parent[mask, order[-1]])
+        mask ^= 1 << order[-1]
+        order.append(prev)
+    return order[::-1]
+
+
+def greedy_order(C0: np.ndarray, C: np.ndarray) -> list[int]:
+    """Repeatedly go to the stop with the lowest lambda*Dist - s from where the robot is."""
+    remaining = list(range(len(C0)))
+    order: list[int] = []
+    costs = C0
+    while remaining:
+        nxt = min(remaining, key=lambda j: (costs[j], j))
+        order.append(nxt)
+        remaining.remove(nxt)
+        costs = C[nxt]
+    return order
+
+
+def improve_order(order: list[int], C0: np.ndarray, C: np.ndarray) -> list[int]:
+    """2-opt and or-opt (segments of 1-3 moved) until no move lowers J: never worse than input."""
+    best = list(order)
+    best_cost = order_cost(best, C0, C)
+    improved = True
+    while improved:
+        improved = False
+        n = len(best)
+        moves = [best[:i] + best[i : j + 1][::-1] + best[j + 1 :] for i in range(n - 1) for j in range(i + 1, n)]
+        for seg in (1, 2, 3):
+            for i in range(n - seg + 1):
+                rest = best[:i] + best[i + seg :]
+                moves += [rest[:p] + best[i : i + seg] + rest[p:] for p in range(len(rest) + 1) if p != i]
+        for move in moves:
+            cost = order_cost(move, C0, C)
+            if cost < best_cost - 1e-12:
+                best, best_cost, improved = move, cost, True
+                break
+    return best
+
+
+def solve_visit_order(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[float], lam: float,
+                      distance: Distance = euclidean, exact_max_k: int = 8) -> tuple[list[int], float, str]:
+    """(order, J, method): exact for K <= exact_max_k, greedy + local search beyond."""
+    if len(poses) != len(scores):
+        raise FalhError(f"visit order: {len(poses)} poses but {len(scores)} scores")
+    if not poses:
+        return [], 0.0, "empty"
+    C0, C = step_costs(start, poses, scores, lam, distance)
+    if len(poses) <= exact_max_k:
+        order, method = held_karp(C0, C), "exact"
+    else:
+        order, method = improve_order(greedy_order(C0, C), C0, C), "heuristic"
+    return order, order_cost(order, C0, C), method
+
+
+# ---- the localizer --------------------------------------------------------------------------
+class CoarseLocalizer:
+    """Reads whatever `source.snapshot()` returns (a Memory or a MemoryThread), so every call
+    ranks against the memory as it is now: calling plan() again is the online refresh."""
+
+    def __init__(self, source, image_encoder: ImageEncoder, text_encoder: TextEncoder,
+                 config: LocalizerConfig, distance: Distance = euclidean) -> None:
+        if image_encoder.dim != text_encoder.dim:
+            raise FalhError(f"encoders disagree: image dim {image_encoder.dim}, text dim {text_encoder.dim}")
+        self.source = source
+        self.image_encoder = image_encoder
+        self.text_encoder = text_encoder
+        self.config = config
+        self.distance = distance
+
+    def encode(self, query: QueryLike) -> EncodedQuery:
+        return encode_query(query, self.image_encoder, self.text_encoder)
+
+    def _ranked(self, snap: MemorySnapshot, query: QueryLike, visited: Iterable[CellKey]) -> list[Candidate]:
+        encoded = self.encode(query)
+        best = snap.top_k(encoded.vector, self.config.top_k, frozenset(visited))
+        return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp) for rank, (e, score) in enumerate(best)]
+
+    def candidates(self, query: QueryLike, visited: Iterable[CellKey] = ()) -> list[Candidate]:
+        """Top-K cells by s_i, best first; [] when the memory is empty."""
+        return self._ranked(self.source.snapshot(), query, visited)
+
+    def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = ()) -> VisitPlan:
+        """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited cells."""
+        snap = self.source.snapshot()
+        ranked = self._ranked(snap, query, visited)
+        order, cost, method = solve_visit_order(
+            robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
+            self.config.lambda_per_m, self.distance, self.config.exact_max_k,
+        )
+        return VisitPlan(tuple(ranked[i] for i in order), cost, method, snap.version)
