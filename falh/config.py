@@ -38,7 +38,7 @@ class PerceptionConfig:
     merge_iou_threshold: float = 0.5
     # Boundary check on one-pixel dilations: a full-image mask whose (dilated) contour lies
     # mostly on kept contours is a re-segmentation of kept parts (e.g. the union of two kept
-    # objects) even when its IoU with each one is low. 0.5 = more than half of its contour.
+    # objects) even when its IoU with each one is low. Dropped above 0.5 = more than half its contour.
     merge_boundary_overlap_max: float = 0.5
     # The reference drops full-image masks with more than 0.8 of their area inside box masks:
     # they only repeat extents the box path already covers.

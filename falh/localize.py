@@ -7,7 +7,7 @@ Over complete orderings the sum of -s is the same for every pi, so pi* is the sh
 from the robot through the K candidates: the scores act through *which* K cells are candidates
 (top-K by s) and through the online refresh, and J still reports the paper's value. The greedy
 heuristic (next stop minimising lambda*Dist - s) is where s changes the order; local search then
-only shortens the path. Dist is planar Euclidean unless a callable (e.g. planner path length)
+only shortens the path (multi-start greedy + 2-opt / or-opt). Dist is planar Euclidean unless a callable (e.g. planner path length)
 is given.
 """
 from __future__ import annotations
@@ -165,38 +165,56 @@ def held_karp(C0: np.ndarray, C: np.ndarray) -> list[int]:
     return order[::-1]
 
 
-def greedy_order(C0: np.ndarray, C: np.ndarray) -> list[int]:
-    """Repeatedly go to the stop with the lowest lambda*Dist - s from where the robot is."""
+def greedy_order(C0: np.ndarray, C: np.ndarray, first: int | None = None) -> list[int]:
+    """Repeatedly go to the stop with the lowest lambda*Dist - s from where the robot is
+    (optionally forcing the first stop, for multi-start search)."""
     remaining = list(range(len(C0)))
     order: list[int] = []
     costs = C0
     while remaining:
-        nxt = min(remaining, key=lambda j: (costs[j], j))
+        nxt = first if (first is not None and not order) else min(remaining, key=lambda j: (costs[j], j))
         order.append(nxt)
         remaining.remove(nxt)
         costs = C[nxt]
     return order
 
 
+def _order_costs(orders: np.ndarray, C0: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """J for each row of an (M, K) array of orderings, in one vectorised pass."""
+    return C0[orders[:, 0]] + C[orders[:, :-1], orders[:, 1:]].sum(axis=1)
+
+
+def _neighbourhood(order: list[int]) -> np.ndarray:
+    """All 2-opt reversals and or-opt moves (a segment of 1-3 stops moved elsewhere)."""
+    n = len(order)
+    moves = [order[:i] + order[i : j + 1][::-1] + order[j + 1 :] for i in range(n - 1) for j in range(i + 1, n)]
+    for seg in (1, 2, 3):
+        for i in range(n - seg + 1):
+            rest = order[:i] + order[i + seg :]
+            moves += [rest[:p] + order[i : i + seg] + rest[p:] for p in range(len(rest) + 1) if p != i]
+    return np.array(moves, dtype=np.int64).reshape(-1, n)
+
+
 def improve_order(order: list[int], C0: np.ndarray, C: np.ndarray) -> list[int]:
-    """2-opt and or-opt (segments of 1-3 moved) until no move lowers J: never worse than input."""
+    """Best-improvement 2-opt + or-opt until a local optimum: never worse than the input."""
     best = list(order)
     best_cost = order_cost(best, C0, C)
-    improved = True
-    while improved:
-        improved = False
-        n = len(best)
-        moves = [best[:i] + best[i : j + 1][::-1] + best[j + 1 :] for i in range(n - 1) for j in range(i + 1, n)]
-        for seg in (1, 2, 3):
-            for i in range(n - seg + 1):
-                rest = best[:i] + best[i + seg :]
-                moves += [rest[:p] + best[i : i + seg] + rest[p:] for p in range(len(rest) + 1) if p != i]
-        for move in moves:
-            cost = order_cost(move, C0, C)
-            if cost < best_cost - 1e-12:
-                best, best_cost, improved = move, cost, True
-                break
+    while len(best) > 1:
+        moves = _neighbourhood(best)
+        costs = _order_costs(moves, C0, C)
+        i = int(np.argmin(costs))
+        if costs[i] >= best_cost - 1e-12:
+            break
+        best, best_cost = moves[i].tolist(), float(costs[i])
     return best
+
+
+def heuristic_order(C0: np.ndarray, C: np.ndarray) -> list[int]:
+    """Local search from the greedy order and from greedy orders forced to start at each stop;
+    the best local optimum wins, so the result is never worse than plain greedy."""
+    starts = [greedy_order(C0, C)] + [greedy_order(C0, C, first=j) for j in range(len(C0))]
+    results = [improve_order(o, C0, C) for o in starts]
+    return min(results, key=lambda o: order_cost(o, C0, C))
 
 
 def solve_visit_order(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[float], lam: float,
@@ -210,7 +228,7 @@ def solve_visit_order(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[f
     if len(poses) <= exact_max_k:
         order, method = held_karp(C0, C), "exact"
     else:
-        order, method = improve_order(greedy_order(C0, C), C0, C), "heuristic"
+        order, method = heuristic_order(C0, C), "heuristic"
     return order, order_cost(order, C0, C), method
 
 

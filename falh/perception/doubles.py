@@ -55,12 +55,15 @@ def palette_index(rgb: np.ndarray) -> np.ndarray:
 
 
 def _depth_edges(depth: np.ndarray) -> np.ndarray:
+    """Pixels on the far side of a depth jump: the nearer surface keeps its full extent."""
     edges = np.zeros(depth.shape, bool)
     with np.errstate(invalid="ignore"):
-        dx = np.abs(np.diff(depth, axis=1)) > DEPTH_EDGE_M
-        dy = np.abs(np.diff(depth, axis=0)) > DEPTH_EDGE_M
-    edges[:, 1:] |= dx
-    edges[1:, :] |= dy
+        dx = np.diff(depth, axis=1)
+        dy = np.diff(depth, axis=0)
+    edges[:, 1:] |= dx > DEPTH_EDGE_M
+    edges[:, :-1] |= dx < -DEPTH_EDGE_M
+    edges[1:, :] |= dy > DEPTH_EDGE_M
+    edges[:-1, :] |= dy < -DEPTH_EDGE_M
     return edges
 
 

@@ -5,6 +5,7 @@ is kept only if (a) its IoU with every kept mask is below the threshold, (b) its
 not mostly lie on kept contours (both contours thickened by a one-pixel dilation, so a one-pixel
 misalignment still counts as overlap), and (c) not most of its area already lies inside box
 masks. Box masks are deduplicated among themselves by IoU only (mask-level NMS).
+Setting a fraction threshold to 1.0 disables that rule (a fraction never exceeds 1).
 """
 from __future__ import annotations
 
@@ -83,7 +84,7 @@ def merge_masks(
             continue
         contour = dilated_boundary(mask)
         contour_px = np.count_nonzero(contour)
-        if contour_px and np.count_nonzero(contour & contour_union) / contour_px >= config.merge_boundary_overlap_max:
+        if contour_px and np.count_nonzero(contour & contour_union) / contour_px > config.merge_boundary_overlap_max:
             continue
         kept.append(mask)
         sources.append(SOURCE_FULL)

@@ -1,0 +1,115 @@
+"""Equation (4) visit order (exact vs heuristic) and the coarse localizer end to end."""
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from falh.config import LocalizerConfig, MemoryConfig, PerceptionConfig
+from falh.errors import FalhError
+from falh.geometry import Pose2D, camera_pose_from_ground
+from falh.localize import (
+    CoarseLocalizer, Query, greedy_order, held_karp, improve_order, order_cost, solve_visit_order, step_costs,
+)
+from falh.memory import Memory
+from falh.perception import IMAGE_ENCODERS, TEXT_ENCODERS
+from falh.perception.doubles import COLOR_NAMES, PALETTE
+from tests.falh.scene import unit
+
+LAM = 0.5
+
+
+def test_equation_4_cost_by_hand():
+    start = Pose2D(0.0, 0.0, 0.0)
+    poses = [Pose2D(2.0, 0.0, 0.0), Pose2D(-1.0, 0.0, 0.0), Pose2D(2.0, 3.0, 0.0)]
+    scores = [0.3, 0.5, 0.1]
+    C0, C = step_costs(start, poses, scores, LAM)
+    # order (1, 0, 2): 0.5*1 - 0.5 + 0.5*3 - 0.3 + 0.5*3 - 0.1 = 2.6
+    assert order_cost([1, 0, 2], C0, C) == pytest.approx(2.6)
+    # order (0, 2, 1): 0.5*2 - 0.3 + 0.5*3 - 0.1 + 0.5*sqrt(18) - 0.5
+    assert order_cost([0, 2, 1], C0, C) == pytest.approx(1.0 - 0.3 + 1.5 - 0.1 + 0.5 * math.sqrt(18) - 0.5)
+    order, cost, method = solve_visit_order(start, poses, scores, LAM)
+    assert method == "exact" and order == [1, 0, 2] and cost == pytest.approx(2.6)
+
+
+def _random_case(rng, k):
+    poses = [Pose2D(*rng.uniform(-5, 5, 2), 0.0) for _ in range(k)]
+    return Pose2D(*rng.uniform(-5, 5, 2), 0.0), poses, rng.uniform(0, 1, k)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_exact_matches_brute_force_and_heuristic_is_exact_on_small_cases(seed):
+    rng = np.random.default_rng(seed)
+    start, poses, scores = _random_case(rng, 6)
+    C0, C = step_costs(start, poses, scores, LAM)
+    brute = min(order_cost(p, C0, C) for p in itertools.permutations(range(6)))
+    assert order_cost(held_karp(C0, C), C0, C) == pytest.approx(brute)
+    _, heuristic_cost, method = solve_visit_order(start, poses, scores, LAM, exact_max_k=0)
+    assert method == "heuristic" and heuristic_cost == pytest.approx(brute)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_heuristic_never_worse_than_greedy_on_large_cases(seed):
+    start, poses, scores = _random_case(np.random.default_rng(100 + seed), 14)
+    C0, C = step_costs(start, poses, scores, LAM)
+    greedy = greedy_order(C0, C)
+    improved = improve_order(greedy, C0, C)
+    assert sorted(improved) == list(range(14))
+    assert order_cost(improved, C0, C) <= order_cost(greedy, C0, C) + 1e-12
+    order, _, method = solve_visit_order(start, poses, scores, LAM)
+    assert method == "heuristic" and sorted(order) == list(range(14))
+
+
+def test_callable_distance_changes_the_order_and_bad_distances_refused():
+    start = Pose2D(0.0, 0.0, 0.0)
+    poses = [Pose2D(1.0, 0.0, 0.0), Pose2D(-1.0, 0.0, 0.0)]
+    # a wall: going to +x costs 10 m of path from anywhere
+    def path_length(a, b):
+        return 10.0 if (a.x < 0.5) != (b.x < 0.5) else a.distance_to(b)
+    assert solve_visit_order(start, poses, [0.5, 0.5], LAM)[0] in ([0, 1], [1, 0])
+    assert solve_visit_order(start, poses, [0.5, 0.5], LAM, distance=path_length)[0] == [1, 0]
+    with pytest.raises(FalhError, match="unreachable"):
+        solve_visit_order(start, poses, [0.5, 0.5], LAM, distance=lambda a, b: math.inf)
+
+
+def _localizer(memory, k=3):
+    pc = PerceptionConfig(feature_dim=16)
+    return CoarseLocalizer(memory, IMAGE_ENCODERS.create("test-color-encoder", pc),
+                           TEXT_ENCODERS.create("test-color-text-encoder", pc), LocalizerConfig(top_k=k))
+
+
+def _colour(name):
+    return unit(16, (COLOR_NAMES.index(name), 1.0))
+
+
+def _cam(x, y):
+    return camera_pose_from_ground(Pose2D(x, y, 0.0), 1.0)
+
+
+def test_localizer_text_and_image_queries_and_online_refresh():
+    mem = Memory(MemoryConfig(), 16)
+    loc = _localizer(mem)
+    assert loc.candidates("the red mug") == []  # no memory yet: a well-defined empty answer
+    assert loc.plan("the red mug", Pose2D(0, 0, 0)).method == "empty"
+    red_key = mem.insert(_colour("red")[None], _cam(4.0, 0.0), 1.0)
+    mem.insert(_colour("blue")[None], _cam(-2.0, 1.0), 2.0)
+    mem.insert(np.stack([_colour("green"), unit(16, (0, 1), (1, 1))]), _cam(1.0, -3.0), 3.0)
+    ranked = loc.candidates("the red mug")
+    assert ranked[0].key == red_key and ranked[0].rank == 0 and ranked[0].score == pytest.approx(1.0, abs=1e-3)
+    assert ranked[1].score == pytest.approx(1 / math.sqrt(2), abs=1e-3)  # the red-green mixture
+    crop = np.empty((6, 6, 3), np.uint8)
+    crop[:] = PALETTE["blue"]
+    assert loc.candidates(Query(image=crop))[0].pose.x == pytest.approx(-2.0)
+    plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0))
+    assert plan.method == "exact" and len(plan.candidates) == 3
+    # online refresh: the red object moved; the same query re-ranks against the current memory
+    mem.insert(_colour("yellow")[None], _cam(4.0, 0.0), 4.0)
+    refreshed = loc.plan("red", Pose2D(0.0, 0.0, 0.0), visited={ranked[1].key})
+    assert refreshed.memory_version > plan.memory_version
+    assert red_key not in [c.key for c in refreshed.candidates[:1]] and ranked[1].key not in [c.key for c in refreshed.candidates]
+
+
+@pytest.mark.parametrize("bad", ["", "   ", np.zeros((0, 4, 3), np.uint8), np.zeros((4, 4), np.uint8), 3])
+def test_empty_or_malformed_query_refused(bad):
+    with pytest.raises(FalhError, match="query"):
+        _localizer(Memory(MemoryConfig(), 16)).candidates(bad)

@@ -1,0 +1,137 @@
+"""Cell keys (floor, yaw bins), equation (3) scores, overwrite policy, save / load."""
+import math
+
+import numpy as np
+import pytest
+
+from falh.config import MemoryConfig
+from falh.errors import FalhError
+from falh.geometry import Pose2D, camera_pose_from_ground
+from falh.memory import Memory, cell_key, yaw_bin
+from tests.falh.scene import unit
+
+DIM = 16
+CFG = MemoryConfig(cell_size_m=0.5, yaw_bins=8)
+
+
+def cam(x, y, yaw=0.0):
+    return camera_pose_from_ground(Pose2D(x, y, yaw), height=1.0)
+
+
+@pytest.mark.parametrize(
+    "x, y, expected",
+    [(0.2, 0.2, (0, 0)), (-0.2, 0.2, (-1, 0)), (-0.5, -0.5, (-1, -1)), (-0.51, 0.49, (-2, 0)), (1.0, -1.01, (2, -3))],
+)
+def test_cell_index_floors_negative_coordinates(x, y, expected):
+    assert cell_key(Pose2D(x, y, 0.0), CFG)[:2] == expected
+
+
+@pytest.mark.parametrize(
+    "yaw, expected",
+    [(0.0, 0), (math.pi / 8 - 1e-9, 0), (math.pi / 8, 1), (-math.pi / 8, 0), (-math.pi / 8 - 1e-9, 7),
+     (math.pi, 4), (-math.pi, 4), (math.pi / 2, 2), (-math.pi / 2, 6)],
+)
+def test_yaw_bins_are_centred_on_zero(yaw, expected):
+    assert yaw_bin(yaw, 8) == expected
+    assert yaw_bin(yaw, 1) == 0
+
+
+def test_equation_3_max_inner_product_per_entry():
+    mem = Memory(CFG, DIM)
+    a = mem.insert(np.stack([unit(DIM, (0, 1)), unit(DIM, (1, 1))]), cam(0.1, 0.1), 1.0)
+    b = mem.insert(unit(DIM, (0, 1), (2, 1))[None], cam(-3.0, 0.1), 2.0)
+    snap = mem.snapshot()
+    keys = [e.key for e in snap.entries]
+    s = dict(zip(keys, snap.scores(unit(DIM, (0, 1)))))
+    assert s[a] == pytest.approx(1.0, abs=1e-3) and s[b] == pytest.approx(1 / math.sqrt(2), abs=1e-3)
+    s = dict(zip(keys, snap.scores(unit(DIM, (1, 1), (2, 1)))))
+    assert s[a] == pytest.approx(1 / math.sqrt(2), abs=1e-3) and s[b] == pytest.approx(0.5, abs=1e-3)
+    top = snap.top_k(unit(DIM, (1, 1), (2, 1)), 1)
+    assert [e.key for e, _ in top] == [a]
+    assert [e.key for e, _ in snap.top_k(unit(DIM, (0, 1)), 5, exclude={a})] == [b]
+
+
+def test_revisit_overwrites_and_empty_view_is_never_a_candidate():
+    mem = Memory(CFG, DIM)
+    first = mem.insert(unit(DIM, (0, 1))[None], cam(0.1, 0.1), 1.0)
+    before = mem.snapshot()
+    again = mem.insert(unit(DIM, (3, 1))[None], cam(0.3, 0.4, 0.2), 2.0)  # same cell, same yaw bin
+    assert first == again and len(mem) == 1
+    assert mem.entry(first).stamp == 2.0 and mem.entry(first).pose.x == pytest.approx(0.3)
+    assert before.scores(unit(DIM, (0, 1)))[0] == pytest.approx(1.0, abs=1e-3)  # old snapshot unchanged
+    assert mem.snapshot().scores(unit(DIM, (0, 1)))[0] == pytest.approx(0.0, abs=1e-3)
+    mem.insert(np.zeros((0, DIM), np.float32), cam(0.1, 0.1), 3.0)  # the object left the view
+    assert mem.snapshot().top_k(unit(DIM, (3, 1)), 5) == []
+    # a different heading in the same cell is a separate entry
+    mem.insert(unit(DIM, (0, 1))[None], cam(0.1, 0.1, math.pi), 4.0)
+    assert len(mem) == 2
+
+
+def test_features_stored_float16_and_bytes_reported():
+    mem = Memory(CFG, DIM)
+    assert mem.snapshot().top_k(unit(DIM, (0, 1)), 3) == []  # query before any memory: empty answer
+    key = mem.insert(np.stack([unit(DIM, (0, 1))] * 3), cam(0.0, 0.0), 0.0)
+    assert mem.entry(key).features.dtype == np.float16
+    assert mem.nbytes >= 3 * DIM * (2 + 4)
+
+
+@pytest.mark.parametrize(
+    "features, words",
+    [(np.ones((2, DIM), np.float32), "L2"), (np.ones((2, DIM + 1), np.float32), "expected features"),
+     (np.full((1, DIM), np.nan, np.float32), "NaN")],
+)
+def test_bad_features_refused(features, words):
+    with pytest.raises(FalhError, match=words):
+        Memory(CFG, DIM).insert(features, cam(0, 0), 0.0)
+
+
+def _filled_memory():
+    mem = Memory(CFG, DIM)
+    rng = np.random.default_rng(3)
+    for i in range(6):
+        feats = rng.standard_normal((i % 3, DIM)).astype(np.float32)
+        feats /= np.linalg.norm(feats, axis=1, keepdims=True)
+        mem.insert(feats, cam(-1.3 + 0.6 * i, 0.7 * i, 0.9 * i), float(i))
+    return mem
+
+
+def test_save_load_round_trip(tmp_path):
+    mem = _filled_memory()
+    path = tmp_path / "memory.npz"
+    mem.save(path)
+    loaded = Memory.load(path, CFG, DIM)
+    a, b = mem.snapshot(), loaded.snapshot()
+    assert [e.key for e in a.entries] == [e.key for e in b.entries]
+    for ea, eb in zip(a.entries, b.entries):
+        assert np.array_equal(ea.features, eb.features) and np.allclose(ea.T_world_cam, eb.T_world_cam)
+        assert ea.stamp == eb.stamp
+    assert [p.name for p in tmp_path.iterdir()] == ["memory.npz"]  # no temp file left behind
+
+
+def test_corrupt_and_mismatched_files_refused(tmp_path):
+    path = tmp_path / "memory.npz"
+    _filled_memory().save(path)
+    with pytest.raises(FalhError, match="memory.npz: cell_size_m"):
+        Memory.load(path, MemoryConfig(cell_size_m=0.25), DIM)
+    with pytest.raises(FalhError, match="feature_dim"):
+        Memory.load(path, CFG, DIM * 2)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["stamps"] = arrays["stamps"] + 1.0  # edited payload, header untouched
+    edited = tmp_path / "edited.npz"
+    np.savez(edited, **arrays)
+    with pytest.raises(FalhError, match="edited.npz: checksum mismatch"):
+        Memory.load(edited, CFG, DIM)
+    raw = bytearray(path.read_bytes())
+    raw_flipped = bytearray(raw)
+    raw_flipped[len(raw) // 2] ^= 0xFF
+    flipped = tmp_path / "flipped.npz"
+    flipped.write_bytes(bytes(raw_flipped))
+    with pytest.raises(FalhError, match="flipped.npz"):
+        Memory.load(flipped, CFG, DIM)
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(bytes(raw[: len(raw) // 2]))
+    with pytest.raises(FalhError, match="truncated.npz"):
+        Memory.load(truncated, CFG, DIM)
+    with pytest.raises(FalhError, match="missing.npz: memory file not found"):
+        Memory.load(tmp_path / "missing.npz", CFG, DIM)

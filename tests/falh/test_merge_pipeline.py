@@ -1,0 +1,93 @@
+"""Equation (1): box masks first, full-image masks only where they add missing extents."""
+import dataclasses
+
+import numpy as np
+
+from falh.config import PerceptionConfig
+from falh.perception import PerceptionPipeline, merge_masks
+from falh.perception.merge import SOURCE_BOX, SOURCE_FULL, dilated_boundary, iou
+from tests.falh.scene import two_objects
+
+H, W = 60, 80
+CFG = PerceptionConfig(min_mask_area_px=10)
+
+
+def rect(x0, y0, x1, y1):
+    m = np.zeros((H, W), bool)
+    m[y0:y1, x0:x1] = True
+    return m
+
+
+def run(box, full, cfg=CFG, full_scores=None):
+    box = np.array(box, bool).reshape(-1, H, W)
+    full = np.array(full, bool).reshape(-1, H, W)
+    scores = np.ones(len(full)) if full_scores is None else np.asarray(full_scores, float)
+    return merge_masks(box, np.linspace(1, 0.5, len(box)), full, scores, cfg)
+
+
+def test_dilated_boundary_is_three_pixels_wide():
+    band = dilated_boundary(rect(10, 10, 30, 30))
+    # inner contour ring (x 10..29) thickened by one pixel each side -> rows 9..11 at the top
+    assert band[9:12, 15].all() and not band[12, 15] and not band[8, 15]
+    assert iou(rect(0, 0, 10, 10), rect(5, 0, 15, 10)) == 50 / 150
+
+
+def test_box_masks_take_precedence_over_duplicate_full_masks():
+    box = rect(10, 10, 30, 30)
+    near_duplicate = rect(11, 10, 31, 30)  # IoU 380/420 = 0.90
+    out = run([box], [near_duplicate])
+    assert out.sources == (SOURCE_BOX,)
+    assert np.array_equal(out.masks[0], box)
+
+
+def test_full_mask_completing_a_missing_extent_is_added():
+    out = run([rect(10, 10, 30, 30)], [rect(40, 10, 60, 30)])
+    assert out.sources == (SOURCE_BOX, SOURCE_FULL)
+
+
+def test_full_mask_mostly_inside_box_masks_is_dropped():
+    # all of the full mask lies in the box mask, away from its contour; IoU 144/400 = 0.36
+    box = rect(10, 10, 30, 30)
+    full = rect(14, 14, 26, 26)
+    assert run([box], [full]).sources == (SOURCE_BOX,)
+    assert run([box], [full], dataclasses.replace(CFG, merge_inside_box_max=1.0)).sources == (SOURCE_BOX, SOURCE_FULL)
+
+
+def test_boundary_rule_drops_a_union_of_kept_masks_that_iou_misses():
+    left, right = rect(10, 10, 30, 30), rect(32, 10, 52, 30)
+    union_like = rect(10, 10, 52, 30)  # IoU with each: 400/840 = 0.48 < 0.5
+    assert iou(union_like, left) < 0.5 and iou(union_like, right) < 0.5
+    cfg = dataclasses.replace(CFG, merge_inside_box_max=1.0)
+    # full-image masks only: left and right kept, the union's contour lies on theirs -> dropped
+    out = run([], [left, right, union_like], cfg, full_scores=[0.9, 0.9, 0.8])
+    assert len(out.masks) == 2 and not any(np.array_equal(m, union_like) for m in out.masks)
+    # box masks count as kept contours too
+    out = run([left, right], [union_like], cfg)
+    assert out.sources == (SOURCE_BOX, SOURCE_BOX)
+    # the rule disabled: IoU alone lets the duplicate union through
+    out = run([left, right], [union_like], dataclasses.replace(cfg, merge_boundary_overlap_max=1.0))
+    assert out.sources == (SOURCE_BOX, SOURCE_BOX, SOURCE_FULL)
+
+
+def test_neighbour_sharing_one_edge_is_kept():
+    # a touching neighbour shares 1 of its 4 sides: ~25 % of its contour -> kept
+    out = run([], [rect(10, 10, 30, 30), rect(30, 10, 50, 30)])
+    assert out.sources == (SOURCE_FULL, SOURCE_FULL)
+
+
+def test_small_masks_and_mask_cap():
+    assert len(run([rect(0, 0, 3, 3)], [rect(5, 5, 8, 8)]).masks) == 0
+    many = [rect(4 * i, 0, 4 * i + 4, 10) for i in range(10)]
+    out = run([], many, dataclasses.replace(CFG, max_masks_per_frame=4))
+    assert len(out.masks) == 4
+
+
+def test_pipeline_on_a_synthetic_view():
+    pipeline = PerceptionPipeline.from_config(PerceptionConfig(feature_dim=32))
+    result = pipeline(two_objects())
+    # red and blue come from the box path; the gray background from the full-image path
+    assert result.sources.count(SOURCE_BOX) == 2 and result.sources.count(SOURCE_FULL) == 1
+    assert result.features.shape == (3, 32) and result.features.dtype == np.float32
+    assert np.allclose(np.linalg.norm(result.features, axis=1), 1.0)
+    red = result.masks[0]
+    assert red[20:40, 10:30].all() and red.sum() == 400
