@@ -4,8 +4,10 @@ Each frame's feature set F_t and camera pose p_t go to the cell g = Gamma(p_t) =
 (floor(x / s), floor(y / s), yaw_bin); a revisit overwrites (F_g <- F_t, p_g <- p_t).
 Queries run on an immutable MemorySnapshot whose packed (N, D) float32 matrix makes equation (3)
 one matrix product followed by a segment max, instead of the reference's per-row Python loop.
-Entries keep float16 features (the stored, saved form); the float32 matrix is the query copy,
-because float16 products have no BLAS path on CPUs and would be ~50x slower.
+Entries keep float16 features (the stored, saved form); the packed float32 buffer is the query
+copy, because float16 products have no BLAS path on CPUs (measured ~70x slower for 12k x 384).
+The buffer is append-only with occasional compaction, so a snapshot costs O(entries), not
+O(rows x D), and the writer never blocks on a reader.
 """
 from __future__ import annotations
 
@@ -62,36 +64,46 @@ class MemoryEntry:
 
 
 class MemorySnapshot:
-    """An immutable view of the memory at one version; safe to query while the thread writes."""
+    """An immutable view of the memory at one version; safe to query while the thread writes.
 
-    def __init__(self, version: int, entries: tuple[MemoryEntry, ...], feature_dim: int) -> None:
+    `matrix` is a view of the memory's packed float32 query buffer up to the rows written at
+    this version: the writer only appends beyond them or compacts into a new buffer, so these
+    rows never change under a reader. Rows of overwritten entries stay in place until the next
+    compaction; they are skipped by the segment max."""
+
+    def __init__(self, version: int, entries: tuple[MemoryEntry, ...], starts: np.ndarray, counts: np.ndarray,
+                 matrix: np.ndarray, feature_dim: int) -> None:
         self.version = version
         self.entries = entries
         self.feature_dim = feature_dim
-        counts = np.array([len(e.features) for e in entries], dtype=np.int64)
-        nonempty = np.flatnonzero(counts)
-        self._segment_entry = nonempty
-        self._segment_starts = np.concatenate([[0], np.cumsum(counts[nonempty])[:-1]]).astype(np.int64)
-        if len(nonempty):
-            self.matrix = _frozen(np.concatenate([entries[i].features for i in nonempty]).astype(np.float32))
-        else:
-            self.matrix = _frozen(np.zeros((0, feature_dim), np.float32))
+        self.matrix = matrix
+        self._counts = counts
+        self._nonempty = np.flatnonzero(counts)
+        first = starts[self._nonempty]
+        # Segment boundaries: every live entry's first row and one-past-last row, so dead rows
+        # between live segments form their own (ignored) segments.
+        bounds = np.unique(np.concatenate([first, first + counts[self._nonempty]]))
+        self._bounds = bounds[bounds < len(matrix)]
+        self._segment_of = np.searchsorted(self._bounds, first)
 
     def __len__(self) -> int:
         return len(self.entries)
 
     @property
     def feature_rows(self) -> int:
-        return len(self.matrix)
+        return int(self._counts.sum())
 
     def scores(self, query: np.ndarray) -> np.ndarray:
-        """Equation (3) for every entry: s_i = max_f <f, t>; -inf for entries without features."""
+        """Equation (3) for every entry: s_i = max_f <f, t>; -inf for entries without features.
+        One (N, D) x (D,) product over the whole memory plus one segment max. The product is a
+        single-threaded einsum, not `@`: OpenBLAS's threaded gemv slowed down 4-8x (p50 8 ms,
+        p99 28 ms at 23k x 384) on 2 cores shared with the simulator, einsum stayed ~1.7 ms."""
         t = np.asarray(query, dtype=np.float32).reshape(-1)
         if t.shape != (self.feature_dim,):
             raise FalhError(f"query feature: expected dimension {self.feature_dim}, got {t.shape[0]}")
         out = np.full(len(self.entries), -np.inf)
-        if len(self._segment_entry):
-            out[self._segment_entry] = np.maximum.reduceat(self.matrix @ t, self._segment_starts)
+        if len(self._nonempty):
+            out[self._nonempty] = np.maximum.reduceat(np.einsum("ij,j->i", self.matrix, t), self._bounds)[self._segment_of]
         return out
 
     def top_k(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> list[tuple[MemoryEntry, float]]:
@@ -108,6 +120,12 @@ class MemorySnapshot:
         return [(self.entries[i], float(scores[i])) for i in ordered]
 
 
+# Query buffer growth / compaction: grow by 1/8 (+64 rows, ~4 frames) so the slack stays small;
+# compact when dead rows (overwritten entries) exceed a quarter of the live ones. Compaction
+# copies live rows once, so its amortised cost per insert stays O(rows inserted).
+GROWTH_ROWS = 64
+
+
 class Memory:
     """The grid memory. Thread-safe: one writer (the memory thread) and any number of readers."""
 
@@ -117,10 +135,13 @@ class Memory:
         self.config = config
         self.feature_dim = feature_dim
         self._entries: dict[CellKey, MemoryEntry] = {}
+        self._slots: dict[CellKey, tuple[int, int]] = {}  # key -> (first row, row count) in _buffer
+        self._buffer = np.zeros((0, feature_dim), np.float32)
+        self._used = 0  # rows written to _buffer (live + dead)
+        self._live = 0
         self._lock = threading.Lock()
         self._version = 0
         self._snapshot: MemorySnapshot | None = None
-        self._rows = 0
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -145,12 +166,39 @@ class Memory:
         pose = camera_ground_pose(T)
         key = cell_key(pose, self.config)
         entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)))
+        rows = entry.features.astype(np.float32)
         with self._lock:
-            old = self._entries.get(key)
-            self._rows += len(entry.features) - (len(old.features) if old else 0)
+            old = self._slots.get(key)
+            if old is not None:
+                self._live -= old[1]
+            if self._used + len(rows) > len(self._buffer):
+                self._grow(self._used + len(rows))
+            self._buffer[self._used : self._used + len(rows)] = rows
+            self._slots[key] = (self._used, len(rows))
+            self._used += len(rows)
+            self._live += len(rows)
             self._entries[key] = entry
+            if self._used - self._live > max(GROWTH_ROWS, self._live // 4):
+                self._compact()
             self._version += 1
         return key
+
+    def _grow(self, needed: int) -> None:
+        """A new, larger buffer: snapshots keep reading the old one, which never changes."""
+        capacity = max(needed, len(self._buffer) + len(self._buffer) // 8 + GROWTH_ROWS)
+        buffer = np.empty((capacity, self.feature_dim), np.float32)
+        buffer[: self._used] = self._buffer[: self._used]
+        self._buffer = buffer
+
+    def _compact(self) -> None:
+        """Drop dead rows into a fresh buffer (never in place, for the same reason)."""
+        buffer = np.empty((self._live + self._live // 8 + GROWTH_ROWS, self.feature_dim), np.float32)
+        row = 0
+        for key, (first, count) in self._slots.items():
+            buffer[row : row + count] = self._buffer[first : first + count]
+            self._slots[key] = (row, count)
+            row += count
+        self._buffer, self._used = buffer, row
 
     def entry(self, key: CellKey) -> MemoryEntry | None:
         with self._lock:
@@ -160,21 +208,25 @@ class Memory:
         """The current state, rebuilt only when it changed since the last snapshot."""
         with self._lock:
             if self._snapshot is None or self._snapshot.version != self._version:
-                entries = tuple(sorted(self._entries.values(), key=lambda e: e.key))
-                self._snapshot = MemorySnapshot(self._version, entries, self.feature_dim)
+                keys = list(self._entries)
+                slots = np.array([self._slots[k] for k in keys], dtype=np.int64).reshape(-1, 2)
+                matrix = self._buffer[: self._used]
+                matrix.flags.writeable = False
+                self._snapshot = MemorySnapshot(
+                    self._version, tuple(self._entries[k] for k in keys), slots[:, 0], slots[:, 1], matrix, self.feature_dim
+                )
             return self._snapshot
 
     @property
     def nbytes(self) -> int:
-        """Resident bytes: float16 features + per-entry metadata + the float32 query matrix."""
+        """Resident bytes: float16 entry features + the allocated float32 query buffer (slack and
+        not yet compacted rows included) + per-entry metadata."""
         with self._lock:
-            rows = self._rows
-            count = len(self._entries)
-        return rows * self.feature_dim * (2 + 4) + count * ENTRY_META_BYTES
+            return self._live * self.feature_dim * 2 + self._buffer.nbytes + len(self._entries) * ENTRY_META_BYTES
 
     # ---- persistence -------------------------------------------------------------------
     def _payload(self, snap: MemorySnapshot) -> dict[str, np.ndarray]:
-        entries = snap.entries
+        entries = sorted(snap.entries, key=lambda e: e.key)  # canonical order: same memory, same file
         dim = self.feature_dim
         return {
             "features": np.concatenate([e.features for e in entries]) if entries else np.zeros((0, dim), np.float16),

@@ -100,9 +100,10 @@ def test_save_load_round_trip(tmp_path):
     path = tmp_path / "memory.npz"
     mem.save(path)
     loaded = Memory.load(path, CFG, DIM)
-    a, b = mem.snapshot(), loaded.snapshot()
-    assert [e.key for e in a.entries] == [e.key for e in b.entries]
-    for ea, eb in zip(a.entries, b.entries):
+    a = sorted(mem.snapshot().entries, key=lambda e: e.key)
+    b = sorted(loaded.snapshot().entries, key=lambda e: e.key)
+    assert [e.key for e in a] == [e.key for e in b]
+    for ea, eb in zip(a, b):
         assert np.array_equal(ea.features, eb.features) and np.allclose(ea.T_world_cam, eb.T_world_cam)
         assert ea.stamp == eb.stamp
     assert [p.name for p in tmp_path.iterdir()] == ["memory.npz"]  # no temp file left behind
@@ -135,3 +136,29 @@ def test_corrupt_and_mismatched_files_refused(tmp_path):
         Memory.load(truncated, CFG, DIM)
     with pytest.raises(FalhError, match="missing.npz: memory file not found"):
         Memory.load(tmp_path / "missing.npz", CFG, DIM)
+
+
+def test_packed_buffer_survives_overwrites_growth_and_compaction():
+    """Scores from the packed buffer equal a per-entry brute force, and a snapshot taken
+    before thousands of overwrites (growth + compactions) still answers for its own version."""
+    rng = np.random.default_rng(7)
+    mem = Memory(CFG, DIM)
+    query = unit(DIM, (0, 1), (5, 1))
+
+    def brute(snap):
+        return np.array([np.max(e.features.astype(np.float32) @ query) if len(e.features) else -np.inf
+                         for e in snap.entries])
+
+    old = None
+    for i in range(3000):
+        n = int(rng.integers(0, 6))
+        feats = rng.standard_normal((n, DIM)).astype(np.float32)
+        feats /= np.linalg.norm(feats, axis=1, keepdims=True) if n else 1.0
+        mem.insert(feats, cam(0.5 * rng.integers(-6, 6), 0.5 * rng.integers(-6, 6), rng.uniform(-3, 3)), float(i))
+        if i == 200:
+            old = mem.snapshot()
+            old_scores = old.scores(query).copy()
+    now = mem.snapshot()
+    assert np.allclose(now.scores(query), brute(now), atol=1e-6)
+    assert np.array_equal(old.scores(query), old_scores) and np.allclose(old_scores, brute(old), atol=1e-6)
+    assert len(now.matrix) <= now.feature_rows * 5 // 4 + 64 + 5  # dead rows were compacted away

@@ -1,0 +1,52 @@
+"""`falh-sim bench NAME [--json]`: run one named benchmark and report its figures.
+
+Speed and size goals live here, not in timed tests. Each benchmark is one entry of BENCHES
+(name -> Bench); adding the planner, retrieval or perception bench means adding an entry.
+"""
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from typing import Callable
+
+from scenarios.commands._args import non_negative_int
+
+NAME = "bench"
+HELP = "run a benchmark (memory, ...) and report its figures"
+
+
+@dataclass(frozen=True)
+class Bench:
+    help: str
+    run: Callable[[argparse.Namespace], dict]
+
+
+def _memory(args: argparse.Namespace) -> dict:
+    from falh.bench import memory_bench
+    from falh.config import preset
+
+    result = memory_bench(seed=args.seed, config=preset(args.preset))
+    result["preset"] = args.preset
+    return result
+
+
+BENCHES: dict[str, Bench] = {
+    "memory": Bench("FALH grid memory: MB per 20 m^2, query / visit-order latency, thread ingest rate", _memory),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    lines = "; ".join(f"{name}: {bench.help}" for name, bench in BENCHES.items())
+    parser.add_argument("name", choices=sorted(BENCHES), help=lines)
+    parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic data")
+    parser.add_argument("--preset", default="default", help="FALH config preset (memory bench)")
+
+
+def run(args: argparse.Namespace) -> dict:
+    return BENCHES[args.name].run(args)
+
+
+def format_human(result: dict) -> str:
+    width = max(len(k) for k in result)
+    return "\n".join(f"{key:<{width}}  {value}" for key, value in result.items())
