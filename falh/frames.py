@@ -46,8 +46,8 @@ class RGBDFrame:
         K = np.asarray(self.K, dtype=np.float64)
         if K.shape != (3, 3) or not np.all(np.isfinite(K)):
             raise FalhError(f"RGBDFrame.K: expected a finite 3x3 matrix, got shape {K.shape}")
-        if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or K[0, 1] != 0:
-            raise FalhError("RGBDFrame.K: expected [[fx,0,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0")
+        if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0:
+            raise FalhError("RGBDFrame.K: expected [[fx,skew,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0")
         T = validate_rigid(self.T_world_cam, "RGBDFrame.T_world_cam")
         stamp = float(self.stamp)
         if not np.isfinite(stamp):

@@ -163,8 +163,7 @@ class Memory:
         if not math.isfinite(stamp):
             raise FalhError(f"memory insert: stamp must be finite, got {stamp}")
         T = validate_rigid(T_world_cam, "memory insert T_world_cam")
-        pose = camera_ground_pose(T)
-        key = cell_key(pose, self.config)
+        pose, key = self.locate(T)
         entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)))
         rows = entry.features.astype(np.float32)
         with self._lock:
@@ -199,6 +198,11 @@ class Memory:
             self._slots[key] = (row, count)
             row += count
         self._buffer, self._used = buffer, row
+
+    def locate(self, T_world_cam: np.ndarray) -> tuple[Pose2D, CellKey]:
+        """Gamma(p_t): the camera's ground pose and its cell; FalhError for an un-keyable pose."""
+        pose = camera_ground_pose(T_world_cam)
+        return pose, cell_key(pose, self.config)
 
     def entry(self, key: CellKey) -> MemoryEntry | None:
         with self._lock:

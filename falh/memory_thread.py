@@ -79,6 +79,9 @@ class MemoryThread:
     def submit(self, frame: RGBDFrame) -> None:
         if not isinstance(frame, RGBDFrame):
             raise FalhError(f"submit: expected an RGBDFrame, got {type(frame).__name__}")
+        # A frame the memory cannot key (camera looking straight up/down) is refused here, in the
+        # owner's thread, so one odd frame cannot stop the mapping thread.
+        self.memory.locate(frame.T_world_cam)
         with self._cond:
             self._raise_if_failed()
             if self._closed:

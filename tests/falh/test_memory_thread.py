@@ -7,7 +7,7 @@ import pytest
 
 from falh.config import MemoryConfig, PerceptionConfig
 from falh.errors import FalhError
-from falh.geometry import Pose2D
+from falh.geometry import Pose2D, camera_pose_from_ground
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread, MemoryThreadError
 from falh.perception import PerceptionPipeline
@@ -140,6 +140,12 @@ def test_bad_backend_output_and_bad_input_raise_to_the_caller():
     ok = MemoryThread(Memory(MemoryConfig(), DIM), stamped_features, synchronous=True)
     with pytest.raises(FalhError, match="RGBDFrame"):
         ok.submit("not a frame")
+    looking_down = view(pose=Pose2D(0, 0, 0), size=(8, 6))
+    down = type(looking_down)(looking_down.rgb, looking_down.depth, looking_down.K,
+                              camera_pose_from_ground(Pose2D(0, 0, 0), 1.0, pitch=np.pi / 2), 0.0)
+    with pytest.raises(FalhError, match="vertical"):
+        ok.submit(down)
+    ok.submit(frames(1)[0])  # the thread is still healthy
     ok.close()
     with pytest.raises(FalhError, match="closed"):
         ok.submit(frames(1)[0])
