@@ -121,7 +121,7 @@ class MemorySnapshot:
 
 
 # Query buffer growth / compaction: grow by 1/8 (+64 rows, ~4 frames) so the slack stays small;
-# compact when dead rows (overwritten entries) exceed a quarter of the live ones. Compaction
+# compact when dead rows (overwritten entries) exceed an eighth of the live ones. Compaction
 # copies live rows once, so its amortised cost per insert stays O(rows inserted).
 GROWTH_ROWS = 64
 
@@ -177,7 +177,7 @@ class Memory:
             self._used += len(rows)
             self._live += len(rows)
             self._entries[key] = entry
-            if self._used - self._live > max(GROWTH_ROWS, self._live // 4):
+            if self._used - self._live > max(GROWTH_ROWS, self._live // 8):
                 self._compact()
             self._version += 1
         return key

@@ -113,3 +113,14 @@ def test_localizer_text_and_image_queries_and_online_refresh():
 def test_empty_or_malformed_query_refused(bad):
     with pytest.raises(FalhError, match="query"):
         _localizer(Memory(MemoryConfig(), 16)).candidates(bad)
+
+
+def test_over_complete_orderings_scores_only_shift_the_cost():
+    """Documented property of equation (4): sum_k s_k is the same for every complete ordering,
+    so the exact order depends on the positions only and J moves by -sum(s)."""
+    rng = np.random.default_rng(11)
+    start, poses, scores = _random_case(rng, 6)
+    order_a, cost_a, _ = solve_visit_order(start, poses, scores, LAM)
+    order_b, cost_b, _ = solve_visit_order(start, poses, np.zeros(6), LAM)
+    assert order_a == order_b
+    assert cost_a == pytest.approx(cost_b - float(np.sum(scores)))

@@ -161,4 +161,4 @@ def test_packed_buffer_survives_overwrites_growth_and_compaction():
     now = mem.snapshot()
     assert np.allclose(now.scores(query), brute(now), atol=1e-6)
     assert np.array_equal(old.scores(query), old_scores) and np.allclose(old_scores, brute(old), atol=1e-6)
-    assert len(now.matrix) <= now.feature_rows * 5 // 4 + 64 + 5  # dead rows were compacted away
+    assert len(now.matrix) <= now.feature_rows * 9 // 8 + 64 + 5  # dead rows were compacted away
