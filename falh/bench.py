@@ -10,6 +10,7 @@ dimension 384 (the later default encoder's width). Perception itself is benched 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 
@@ -189,6 +190,10 @@ def memory_bench(seed: int = 0, config: FalhConfig | None = None, queries: int =
     result["order_ms_k8"], result["order_ms_k8_p99"] = (round(v, 4) for v in _order_latency(
         config.localizer.lambda_per_m, order_repeats, seed))
     result["ingest_hz"] = round(_ingest_hz(config.memory, dim, ingest_frames, seed), 1)
+    # Latencies are wall-clock: on a shared 2-core machine they scale with the load, so the load
+    # during the run is part of the figure.
+    result["cpu_count"] = os.cpu_count()
+    result["loadavg_1m"] = round(os.getloadavg()[0], 2)
     result["targets_met"] = {
         "mb_per_20m2<=8": result["mb_per_20m2"] <= TARGETS["mb_per_20m2"],
         "query_ms_p50_200m2<=2": result["query_ms_p50_200m2"] <= TARGETS["query_ms_p50_200m2"],
