@@ -1,31 +1,71 @@
-"""`falh-sim bench <name>`: speed and quality benchmarks, one module per bench."""
+"""`falh-sim bench NAME [--json]`: run one named benchmark and report its figures.
+
+Speed and size goals live here, not in timed tests. Each benchmark is one entry of BENCHES
+(name -> Bench); adding the planner, retrieval or perception bench means adding an entry.
+"""
 from __future__ import annotations
 
 import argparse
-import importlib
+from dataclasses import dataclass
+from typing import Callable
+
+from scenarios.commands._args import non_negative_int
 
 NAME = "bench"
-HELP = "run a benchmark (planner, ...)"
-
-# bench name -> module under scenarios.commands defining HELP, add_arguments(p), run(args)
-BENCHES = {"planner": "bench_planner"}
+HELP = "run a benchmark (memory, ...) and report its figures"
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    sub = p.add_subparsers(dest="bench", required=True, parser_class=type(p))
-    for name, module_name in BENCHES.items():
-        module = importlib.import_module(f"scenarios.commands.{module_name}")
-        q = sub.add_parser(name, help=module.HELP, description=module.HELP)
-        module.add_arguments(q)
-        q.set_defaults(_bench_run=module.run)
+@dataclass(frozen=True)
+class Bench:
+    help: str
+    run: Callable[[argparse.Namespace], dict]
+    # options only this bench reads (prefix them with the bench name to keep them apart)
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
+
+
+def _memory(args: argparse.Namespace) -> dict:
+    from falh.bench import memory_bench
+    from falh.config import preset
+
+    result = memory_bench(seed=args.seed, config=preset(args.preset))
+    result["preset"] = args.preset
+    return result
+
+
+def _planner(args: argparse.Namespace) -> dict:
+    from scenarios.planner_bench import run_planner_bench
+
+    return run_planner_bench(args)
+
+
+def _planner_arguments(parser: argparse.ArgumentParser) -> None:
+    from scenarios.planner_bench import add_planner_arguments
+
+    add_planner_arguments(parser)
+
+
+BENCHES: dict[str, Bench] = {
+    "memory": Bench("FALH grid memory: MB per 20 m^2, query / visit-order latency, thread ingest rate", _memory),
+    "planner": Bench("OMPL planning on seeded apartments: plan ms p50/p95, success on reachable pairs, length "
+                     "vs grid shortest path, unreachable pairs", _planner, _planner_arguments),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    lines = "; ".join(f"{name}: {bench.help}" for name, bench in BENCHES.items())
+    parser.add_argument("name", choices=sorted(BENCHES), help=lines)
+    parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic data")
+    parser.add_argument("--preset", default="default", help="FALH config preset (memory bench)")
+    for bench in BENCHES.values():
+        if bench.add_arguments is not None:
+            bench.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> dict:
-    return {"bench": args.bench, **args._bench_run(args)}
+    return BENCHES[args.name].run(args)
 
 
 def format_human(result: dict) -> str:
-    module = importlib.import_module(f"scenarios.commands.{BENCHES[result['bench']]}")
-    if hasattr(module, "format_human"):
-        return module.format_human(result)
-    return "\n".join(f"{k}: {v}" for k, v in result.items())
+    width = max(len(k) for k in result)
+    return "\n".join(f"{key:<{width}}  {value}" for key, value in result.items())

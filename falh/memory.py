@@ -1,0 +1,324 @@
+"""Robot-centric grid memory (paper III-A, equations 2-3).
+
+Each frame's feature set F_t and camera pose p_t go to the cell g = Gamma(p_t) =
+(floor(x / s), floor(y / s), yaw_bin); a revisit overwrites (F_g <- F_t, p_g <- p_t).
+Queries run on an immutable MemorySnapshot whose packed (N, D) float32 matrix makes equation (3)
+one matrix product followed by a segment max, instead of the reference's per-row Python loop.
+Entries keep float16 features (the stored, saved form); the packed float32 buffer is the query
+copy, because float16 products have no BLAS path on CPUs (measured ~70x slower for 12k x 384).
+The buffer is append-only with occasional compaction, so a snapshot costs O(entries), not
+O(rows x D), and the writer never blocks on a reader.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import threading
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from falh.config import MemoryConfig
+from falh.errors import FalhError
+from falh.geometry import Pose2D, camera_ground_pose, validate_rigid
+from falh.perception.interfaces import NORM_TOLERANCE
+
+CellKey = tuple[int, int, int]
+
+FILE_FORMAT = "falh-memory"
+FILE_VERSION = 1
+_PAYLOAD = ("features", "counts", "keys", "poses", "T_world_cam", "stamps")
+# Per-entry metadata bytes: key (3 int64) + pose (3 f64) + T_world_cam (16 f64) + stamp + row span.
+ENTRY_META_BYTES = 3 * 8 + 3 * 8 + 16 * 8 + 8 + 2 * 8
+
+
+def yaw_bin(yaw: float, yaw_bins: int) -> int:
+    """Bins centred on 0 rad: bin b covers [b*w - w/2, b*w + w/2), w = 2*pi / yaw_bins."""
+    width = 2.0 * math.pi / yaw_bins
+    return int(math.floor(((yaw + width / 2.0) % (2.0 * math.pi)) / width)) % yaw_bins
+
+
+def cell_key(pose: Pose2D, config: MemoryConfig) -> CellKey:
+    """Gamma(p): floor, not int(): truncation puts x = -0.2 in cell 0 with x = +0.2."""
+    s = config.cell_size_m
+    return (math.floor(pose.x / s), math.floor(pose.y / s), yaw_bin(pose.yaw, config.yaw_bins))
+
+
+def _frozen(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
+
+
+@dataclass(frozen=True)
+class MemoryEntry:
+    key: CellKey
+    pose: Pose2D  # the camera's ground pose: where to stand and which way to look
+    T_world_cam: np.ndarray  # (4, 4) optical frame, read-only
+    stamp: float
+    features: np.ndarray  # (n, D) float16, unit norm, read-only; n may be 0 (an empty view)
+
+
+class MemorySnapshot:
+    """An immutable view of the memory at one version; safe to query while the thread writes.
+
+    `matrix` is a view of the memory's packed float32 query buffer up to the rows written at
+    this version: the writer only appends beyond them or compacts into a new buffer, so these
+    rows never change under a reader. Rows of overwritten entries stay in place until the next
+    compaction; they are skipped by the segment max."""
+
+    def __init__(self, version: int, entries: tuple[MemoryEntry, ...], starts: np.ndarray, counts: np.ndarray,
+                 matrix: np.ndarray, feature_dim: int) -> None:
+        self.version = version
+        self.entries = entries
+        self.feature_dim = feature_dim
+        self.matrix = matrix
+        self._counts = counts
+        self._nonempty = np.flatnonzero(counts)
+        first = starts[self._nonempty]
+        # Segment boundaries: every live entry's first row and one-past-last row, so dead rows
+        # between live segments form their own (ignored) segments.
+        bounds = np.unique(np.concatenate([first, first + counts[self._nonempty]]))
+        self._bounds = bounds[bounds < len(matrix)]
+        self._segment_of = np.searchsorted(self._bounds, first)
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    @property
+    def feature_rows(self) -> int:
+        return int(self._counts.sum())
+
+    def scores(self, query: np.ndarray) -> np.ndarray:
+        """Equation (3) for every entry: s_i = max_f <f, t>; -inf for entries without features.
+        One (N, D) x (D,) product over the whole memory plus one segment max. The product is a
+        single-threaded einsum, not `@`: OpenBLAS's threaded gemv slowed down 4-8x (p50 8 ms,
+        p99 28 ms at 23k x 384) on 2 cores shared with the simulator, einsum stayed ~1.7 ms."""
+        t = np.asarray(query, dtype=np.float32).reshape(-1)
+        if t.shape != (self.feature_dim,):
+            raise FalhError(f"query feature: expected dimension {self.feature_dim}, got {t.shape[0]}")
+        out = np.full(len(self.entries), -np.inf)
+        if len(self._nonempty):
+            out[self._nonempty] = np.maximum.reduceat(np.einsum("ij,j->i", self.matrix, t), self._bounds)[self._segment_of]
+        return out
+
+    def top_k(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> list[tuple[MemoryEntry, float]]:
+        """The k best entries with features, best first; ties broken by key for determinism."""
+        scores = self.scores(query)
+        if exclude:
+            for i, entry in enumerate(self.entries):
+                if entry.key in exclude:
+                    scores[i] = -np.inf
+        valid = np.flatnonzero(np.isfinite(scores))
+        if len(valid) > k:
+            valid = valid[np.argpartition(-scores[valid], k - 1)[:k]]
+        ordered = sorted(valid, key=lambda i: (-scores[i], self.entries[i].key))
+        return [(self.entries[i], float(scores[i])) for i in ordered]
+
+
+# Query buffer growth / compaction: grow by 1/8 (+64 rows, ~4 frames) so the slack stays small;
+# compact when dead rows (overwritten entries) exceed an eighth of the live ones. Compaction
+# copies live rows once, so its amortised cost per insert stays O(rows inserted).
+GROWTH_ROWS = 64
+
+
+class Memory:
+    """The grid memory. Thread-safe: one writer (the memory thread) and any number of readers."""
+
+    def __init__(self, config: MemoryConfig, feature_dim: int) -> None:
+        if feature_dim <= 0:
+            raise FalhError(f"feature_dim must be > 0, got {feature_dim}")
+        self.config = config
+        self.feature_dim = feature_dim
+        self._entries: dict[CellKey, MemoryEntry] = {}
+        self._slots: dict[CellKey, tuple[int, int]] = {}  # key -> (first row, row count) in _buffer
+        self._buffer = np.zeros((0, feature_dim), np.float32)
+        self._used = 0  # rows written to _buffer (live + dead)
+        self._live = 0
+        self._lock = threading.Lock()
+        self._version = 0
+        self._snapshot: MemorySnapshot | None = None
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    @property
+    def version(self) -> int:
+        return self._version
+
+    def insert(self, features: np.ndarray, T_world_cam: np.ndarray, stamp: float) -> CellKey:
+        """Store one frame's feature set at its cell, overwriting what the cell held."""
+        feats = np.asarray(features)
+        if feats.ndim != 2 or feats.shape[1] != self.feature_dim:
+            raise FalhError(f"memory insert: expected features (n, {self.feature_dim}), got {feats.shape}")
+        feats = feats.astype(np.float32)
+        if not np.all(np.isfinite(feats)):
+            raise FalhError("memory insert: features contain NaN or inf")
+        if len(feats) and not np.allclose(np.linalg.norm(feats, axis=1), 1.0, atol=NORM_TOLERANCE):
+            raise FalhError("memory insert: features are not L2-normalised")
+        if not math.isfinite(stamp):
+            raise FalhError(f"memory insert: stamp must be finite, got {stamp}")
+        T = validate_rigid(T_world_cam, "memory insert T_world_cam")
+        pose, key = self.locate(T)
+        entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)))
+        rows = entry.features.astype(np.float32)
+        with self._lock:
+            old = self._slots.get(key)
+            if old is not None:
+                self._live -= old[1]
+            if self._used + len(rows) > len(self._buffer):
+                self._grow(self._used + len(rows))
+            self._buffer[self._used : self._used + len(rows)] = rows
+            self._slots[key] = (self._used, len(rows))
+            self._used += len(rows)
+            self._live += len(rows)
+            self._entries[key] = entry
+            if self._used - self._live > max(GROWTH_ROWS, self._live // 8):
+                self._compact()
+            self._version += 1
+        return key
+
+    def _grow(self, needed: int) -> None:
+        """A new, larger buffer: snapshots keep reading the old one, which never changes."""
+        capacity = max(needed, len(self._buffer) + len(self._buffer) // 8 + GROWTH_ROWS)
+        buffer = np.empty((capacity, self.feature_dim), np.float32)
+        buffer[: self._used] = self._buffer[: self._used]
+        self._buffer = buffer
+
+    def _compact(self) -> None:
+        """Drop dead rows into a fresh buffer (never in place, for the same reason)."""
+        buffer = np.empty((self._live + self._live // 8 + GROWTH_ROWS, self.feature_dim), np.float32)
+        row = 0
+        for key, (first, count) in self._slots.items():
+            buffer[row : row + count] = self._buffer[first : first + count]
+            self._slots[key] = (row, count)
+            row += count
+        self._buffer, self._used = buffer, row
+
+    def locate(self, T_world_cam: np.ndarray) -> tuple[Pose2D, CellKey]:
+        """Gamma(p_t): the camera's ground pose and its cell; FalhError for an un-keyable pose."""
+        pose = camera_ground_pose(T_world_cam)
+        return pose, cell_key(pose, self.config)
+
+    def entry(self, key: CellKey) -> MemoryEntry | None:
+        with self._lock:
+            return self._entries.get(key)
+
+    def snapshot(self) -> MemorySnapshot:
+        """The current state, rebuilt only when it changed since the last snapshot."""
+        with self._lock:
+            if self._snapshot is None or self._snapshot.version != self._version:
+                keys = list(self._entries)
+                slots = np.array([self._slots[k] for k in keys], dtype=np.int64).reshape(-1, 2)
+                matrix = self._buffer[: self._used]
+                matrix.flags.writeable = False
+                self._snapshot = MemorySnapshot(
+                    self._version, tuple(self._entries[k] for k in keys), slots[:, 0], slots[:, 1], matrix, self.feature_dim
+                )
+            return self._snapshot
+
+    @property
+    def nbytes(self) -> int:
+        """Resident bytes: float16 entry features + the allocated float32 query buffer (slack and
+        not yet compacted rows included) + per-entry metadata."""
+        with self._lock:
+            return self._live * self.feature_dim * 2 + self._buffer.nbytes + len(self._entries) * ENTRY_META_BYTES
+
+    # ---- persistence -------------------------------------------------------------------
+    def _payload(self, snap: MemorySnapshot) -> dict[str, np.ndarray]:
+        entries = sorted(snap.entries, key=lambda e: e.key)  # canonical order: same memory, same file
+        dim = self.feature_dim
+        return {
+            "features": np.concatenate([e.features for e in entries]) if entries else np.zeros((0, dim), np.float16),
+            "counts": np.array([len(e.features) for e in entries], dtype=np.int64),
+            "keys": np.array([e.key for e in entries], dtype=np.int64).reshape(-1, 3),
+            "poses": np.array([e.pose.as_array() for e in entries], dtype=np.float64).reshape(-1, 3),
+            "T_world_cam": np.array([e.T_world_cam for e in entries], dtype=np.float64).reshape(-1, 4, 4),
+            "stamps": np.array([e.stamp for e in entries], dtype=np.float64),
+        }
+
+    def save(self, path: str | os.PathLike) -> None:
+        """Write atomically (temp file + os.replace): a crash never leaves a half-written file."""
+        path = Path(path)
+        snap = self.snapshot()
+        payload = self._payload(snap)
+        header = {
+            "format": FILE_FORMAT,
+            "version": FILE_VERSION,
+            "feature_dim": self.feature_dim,
+            "cell_size_m": self.config.cell_size_m,
+            "yaw_bins": self.config.yaw_bins,
+            "n_entries": len(snap.entries),
+            "n_rows": int(len(payload["features"])),
+            "sha256": _digest(payload),
+        }
+        arrays = dict(payload, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "wb") as handle:
+                np.savez(handle, **arrays)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, config: MemoryConfig, feature_dim: int) -> "Memory":
+        """Read a saved memory; refuse corrupt files and files made with other cells or dims."""
+        path = Path(path)
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                arrays = {name: data[name] for name in (*_PAYLOAD, "header")}
+        except FileNotFoundError:
+            raise FalhError(f"{path}: memory file not found") from None
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+            raise FalhError(f"{path}: not a readable FALH memory file ({exc})") from None
+        try:
+            header = json.loads(arrays.pop("header").tobytes().decode())
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise FalhError(f"{path}: corrupt header ({exc})") from None
+        if not isinstance(header, dict) or header.get("format") != FILE_FORMAT:
+            raise FalhError(f"{path}: not a FALH memory file")
+        if header.get("version") != FILE_VERSION:
+            raise FalhError(f"{path}: format version {header.get('version')!r}, this build reads {FILE_VERSION}")
+        expected = {"feature_dim": feature_dim, "cell_size_m": config.cell_size_m, "yaw_bins": config.yaw_bins}
+        for name, value in expected.items():
+            if header.get(name) != value:
+                raise FalhError(f"{path}: {name} is {header.get(name)!r} in the file but {value!r} in the config")
+        if _digest(arrays) != header.get("sha256"):
+            raise FalhError(f"{path}: checksum mismatch (file corrupt or edited)")
+        counts = arrays["counts"]
+        n = int(header["n_entries"])
+        shapes_ok = (
+            arrays["features"].dtype == np.float16
+            and arrays["features"].shape == (int(header["n_rows"]), feature_dim)
+            and counts.shape == (n,) and int(counts.sum()) == int(header["n_rows"])
+            and arrays["keys"].shape == (n, 3) and arrays["T_world_cam"].shape == (n, 4, 4)
+            and arrays["stamps"].shape == (n,)
+        )
+        if not shapes_ok:
+            raise FalhError(f"{path}: array shapes disagree with the header")
+        memory = cls(config, feature_dim)
+        offsets = np.concatenate([[0], np.cumsum(counts)])
+        for i in range(n):
+            feats = arrays["features"][offsets[i] : offsets[i + 1]].astype(np.float32)
+            key = memory.insert(feats, arrays["T_world_cam"][i], float(arrays["stamps"][i]))
+            if key != tuple(int(v) for v in arrays["keys"][i]):
+                raise FalhError(f"{path}: entry {i} key {tuple(arrays['keys'][i])} does not match its pose")
+        return memory
+
+
+def _digest(arrays: dict[str, np.ndarray]) -> str:
+    sha = hashlib.sha256()
+    for name in _PAYLOAD:
+        arr = np.ascontiguousarray(arrays[name])
+        sha.update(f"{name}:{arr.dtype.str}:{arr.shape};".encode())
+        sha.update(arr.tobytes())
+    return sha.hexdigest()
