@@ -15,10 +15,16 @@ RES = 0.05
 
 @dataclass
 class World:
-    """occupied[iy, ix] True = wall/furniture; origin at (0, 0)."""
+    """occupied[iy, ix] True = wall/furniture; `low` = obstacles under the LiDAR plane (only the
+    depth camera sees them, the robot still hits them); origin at (0, 0)."""
 
     occupied: np.ndarray
     resolution: float = RES
+    low: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.low is None:
+            self.low = np.zeros_like(self.occupied)
 
     @classmethod
     def empty(cls, width_m: float, height_m: float) -> "World":
@@ -32,13 +38,19 @@ class World:
         self.occupied[int(round(ymin / r)):int(round(ymax / r)), int(round(xmin / r)):int(round(xmax / r))] = value
         return self
 
-    def occupied_at(self, xy: np.ndarray) -> np.ndarray:
+    def low_box(self, xmin, ymin, xmax, ymax) -> "World":
+        r = self.resolution
+        self.low[int(round(ymin / r)):int(round(ymax / r)), int(round(xmin / r)):int(round(xmax / r))] = True
+        return self
+
+    def occupied_at(self, xy: np.ndarray, include_low: bool = False) -> np.ndarray:
         ix = np.floor(xy[..., 0] / self.resolution).astype(int)
         iy = np.floor(xy[..., 1] / self.resolution).astype(int)
         ny, nx = self.occupied.shape
         inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
         out = np.ones(ix.shape, dtype=bool)
-        out[inside] = self.occupied[iy[inside], ix[inside]]
+        layer = self.occupied | self.low if include_low else self.occupied
+        out[inside] = layer[iy[inside], ix[inside]]
         return out
 
     def scan(self, pose: Pose2D, n_rays: int = 180, range_max: float = 6.0) -> Scan:
@@ -60,7 +72,7 @@ class World:
         t = np.arange(0.0, far, self.resolution / 2)
         dirs = np.stack([np.cos(angles), np.sin(angles)], 1)
         pts = pose.xy + dirs[:, None, :] * t[None, :, None]
-        hit = self.occupied_at(pts)
+        hit = self.occupied_at(pts, include_low=True)
         first = np.where(hit.any(axis=1), np.argmax(hit, axis=1), len(t))
         floor = pts[(t[None, :] >= near) & (np.arange(len(t))[None, :] < first[:, None])]
         faces = pts[np.arange(len(angles))[first < len(t)], first[first < len(t)]]
@@ -75,7 +87,7 @@ class World:
     def collides(self, pose: Pose2D, radius: float = 0.225) -> bool:
         a = np.linspace(0, 2 * math.pi, 32, endpoint=False)
         ring = pose.xy + radius * np.stack([np.cos(a), np.sin(a)], 1)
-        return bool(self.occupied_at(ring).any() or self.occupied_at(pose.xy[None]).any())
+        return bool(self.occupied_at(ring, include_low=True).any() or self.occupied_at(pose.xy[None], include_low=True).any())
 
 
 @dataclass
@@ -119,7 +131,7 @@ def apartment(seed: int, width_m: float = 9.0, height_m: float = 7.0) -> World:
 
 
 def closed_loop(nav, world: World, robot: Unicycle, max_t: float, dt: float = 0.05,
-                events=None) -> dict:
+                events=None, camera: bool = False) -> dict:
     """Scan -> map -> navigator -> unicycle at 20 Hz until a terminal status; `events` maps a
     time to a callable(world) run once (e.g. an object moved onto the path)."""
     events = dict(events or {})
@@ -128,6 +140,8 @@ def closed_loop(nav, world: World, robot: Unicycle, max_t: float, dt: float = 0.
         for when in [k for k in events if k <= t]:
             events.pop(when)(world)
         nav.observe_scan(world.scan(robot.pose), robot.pose)
+        if camera:
+            nav.observe_depth(world.depth(robot.pose))
         cmd = nav.step(robot.pose, t)
         commands.append(cmd)
         if cmd.done:

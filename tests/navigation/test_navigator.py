@@ -84,3 +84,19 @@ def test_start_inside_inflation_is_backed_out_before_planning():
     assert run["status"] == "reached", run["reason"]
     assert nav.stats.escapes >= 1
     assert run["collisions"] == 0
+
+
+def test_low_obstacle_seen_only_by_the_depth_camera_is_driven_around():
+    def drive(camera: bool):
+        world = World.empty(7.0, 3.0).low_box(3.3, 1.1, 3.7, 1.9)   # a footstool under the LiDAR plane
+        nav = premapped(world, [(0.6, 1.5, 0.0), (3.5, 0.4, 0.0), (6.4, 1.5, 0.0)])
+        robot = Unicycle(Pose2D(0.6, 1.5, 0.0))
+        nav.set_goal(Pose2D(6.4, 1.5, 0.0))
+        return nav, closed_loop(nav, world, robot, max_t=60.0, camera=camera)
+
+    blind_nav, blind = drive(camera=False)
+    assert blind["collisions"] > 0          # LiDAR alone drives straight through the stool
+    nav, run = drive(camera=True)
+    assert run["status"] == "reached", run["reason"]
+    assert run["collisions"] == 0
+    assert nav.map.cost_grid().blocked_at(np.array([3.5, 1.5]))
