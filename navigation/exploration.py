@@ -11,6 +11,7 @@ from scipy import ndimage
 from navigation.candidate_goal import CandidateGoalConfig, candidate_goal
 from navigation.errors import NavigationError
 from navigation.grid import FREE, UNKNOWN, CostGrid, free_components, geodesic_distance, nearest_unblocked_cell
+from navigation.planning import goal_problem
 from navigation.types import Pose2D, as_pose
 
 _CROSS = ndimage.generate_binary_structure(2, 1)
@@ -111,6 +112,7 @@ class FrontierExplorer:
 
     config: ExplorationConfig = field(default_factory=ExplorationConfig)
     failed: list[np.ndarray] = field(default_factory=list)
+    done_reason: str = "no reachable frontier left"
 
     def next_goal(self, grid: CostGrid, robot_pose, camera_seen: np.ndarray | None = None) -> Pose2D | None:
         """None when no reachable frontier is left: exploration is complete."""
@@ -145,6 +147,7 @@ class WaypointExplorer:
 
     waypoints: list[Pose2D]
     index: int = 0
+    done_reason: str = "all scripted waypoints handled"
 
     def __post_init__(self) -> None:
         self.waypoints = [as_pose(p, f"waypoints[{i}]") for i, p in enumerate(self.waypoints)]
@@ -190,6 +193,7 @@ class CameraCoverageExplorer:
     _frontiers: FrontierExplorer | None = None
     _target_cells: np.ndarray | None = None
     _attempted: list[np.ndarray] = field(default_factory=list)
+    done_reason: str = "no reachable frontier and no camera-unseen free patch left"
 
     def __post_init__(self) -> None:
         self._frontiers = FrontierExplorer(self.config, self.failed)
@@ -279,6 +283,7 @@ class ExplorationStats:
     goals: int = 0
     failed_goals: int = 0
     early_switches: int = 0
+    skipped: list[tuple[Pose2D, str]] = field(default_factory=list)   # goals refused before driving
 
 
 class ExplorationSession:
@@ -334,12 +339,18 @@ class ExplorationSession:
             if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen):
                 self.stats.early_switches += 1
                 self._goal = None
-        if self._goal is None:
-            goal = self.explorer.next_goal(nav.map.cost_grid(), pose, nav.map.camera_seen)
+        while self._goal is None:
+            grid = nav.map.cost_grid()
+            goal = self.explorer.next_goal(grid, pose, nav.map.camera_seen)
             if goal is None:
                 nav.cancel()
-                self.status, self.reason = "done", "no reachable frontier left"
+                self.status, self.reason = "done", self.explorer.done_reason
                 return self._NavCommand(0.0, 0.0, self.status, self.reason)
+            problem = goal_problem(grid, goal.x, goal.y)
+            if problem:  # e.g. a scripted waypoint in a room not mapped yet: skipped, and said so
+                self.stats.skipped.append((goal, problem))
+                self.explorer.mark_failed(goal.xy)
+                continue
             self.stats.goals += 1
             self._goal = goal
             self._last_check = t

@@ -36,6 +36,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--explorer", default="frontier", choices=[n for n in EXPLORERS if n != "waypoints"],
                    help="frontier: until the LiDAR map is complete; camera: then also until the depth "
                         "camera has seen every free patch (pictures for the memory)")
+    p.add_argument("--waypoints", metavar="FILE.yaml",
+                   help="scripted mode: visit these [x, y] or [x, y, yaw] map poses in order instead of exploring")
     p.add_argument("--map", metavar="FILE.png", help="save the final occupancy map")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
 
@@ -69,7 +71,11 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
     nav = Navigator(nav_cfg, start_xy=start.xy)
     if args.explorer == "camera" and args.no_camera:
         raise ScenarioError("--explorer camera needs the camera (drop --no-camera)")
-    session = ExplorationSession(nav, EXPLORERS[args.explorer](), use_goal_yaw=args.explorer == "camera")
+    if args.waypoints:
+        explorer, use_yaw = EXPLORERS["waypoints"](load_waypoints(args.waypoints)), True
+    else:
+        explorer, use_yaw = EXPLORERS[args.explorer](), args.explorer == "camera"
+    session = ExplorationSession(nav, explorer, use_goal_yaw=use_yaw)
     last_scan = last_frame = None
     trace_est, trace_true = [], []
     wall0 = time.perf_counter()
@@ -117,7 +123,7 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
         "coverage_definition": "share of ground-truth cells reachable by the robot centre from the spawn "
                                "(inflation %.3f m) that the robot's map holds as free" % occ_cfg.inflation_radius_m,
         "camera_coverage": round(camera_coverage, 4),
-        "explorer": args.explorer,
+        "explorer": "waypoints" if args.waypoints else args.explorer,
         "sim_time_s": round(sim_s, 2),
         "wall_time_s": round(wall_s, 2),
         "path_length_m": round(path_len, 2),
@@ -127,6 +133,8 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
         "plan_ms_p50": round(float(np.median(nav.stats.plan_ms)), 2) if nav.stats.plan_ms else None,
         "plan_ms_p95": round(float(np.percentile(nav.stats.plan_ms, 95)), 2) if nav.stats.plan_ms else None,
         "goals": session.stats.goals,
+        "skipped_goals": [{"goal": [round(g.x, 3), round(g.y, 3), round(g.yaw, 3)], "reason": why}
+                          for g, why in session.stats.skipped],
         "failed_goals": session.stats.failed_goals,
         "escapes": nav.stats.escapes,
         "recoveries": nav.stats.recoveries,
@@ -136,6 +144,25 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
         _save_png(render_map_rgb(grid, path_xy=np.array(trace_est) if trace_est else None), args.map)
         result["map"] = args.map
     return result
+
+
+def load_waypoints(path: str) -> list[Pose2D]:
+    """A YAML list of [x, y] or [x, y, yaw] map poses; errors name the file and the entry."""
+    import yaml
+
+    with open(path, encoding="utf-8") as f:
+        data = yaml.safe_load(f)
+    if not isinstance(data, list) or not data:
+        raise ScenarioError(f"{path}: expected a non-empty YAML list of [x, y] or [x, y, yaw]")
+    poses = []
+    for i, entry in enumerate(data):
+        if not (isinstance(entry, list) and len(entry) in (2, 3)
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in entry)):
+            raise ScenarioError(f"{path}: waypoint {i} must be [x, y] or [x, y, yaw] numbers, got {entry!r}")
+        if not all(math.isfinite(v) for v in entry):
+            raise ScenarioError(f"{path}: waypoint {i} must be finite, got {entry!r}")
+        poses.append(Pose2D(*(float(v) for v in entry)))
+    return poses
 
 
 def _save_png(img: np.ndarray, path: str) -> None:

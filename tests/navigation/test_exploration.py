@@ -84,3 +84,23 @@ def test_waypoint_mode_returns_scripted_goals_in_order():
     assert explorer.next_goal(grid, (0.5, 0.5, 0)) is None
     with pytest.raises(NavigationError, match=r"waypoints\[0\] must be finite"):
         WaypointExplorer([(float("nan"), 1.0, 0.0)])
+
+
+def test_waypoint_session_visits_mapped_waypoints_and_skips_unmapped_ones_with_a_reason():
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0)           # the right room is sealed
+    start = Pose2D(1.0, 1.5, 0.0)
+    nav = Navigator(start_xy=start.xy)
+    waypoints = [(2.0, 1.0, 0.0), (4.5, 1.5, 0.0), (1.0, 2.2, 1.5)]   # the 2nd cannot be mapped
+    session = ExplorationSession(nav, WaypointExplorer(waypoints), use_goal_yaw=True)
+    robot = Unicycle(start)
+    t = 0.0
+    while t < 60.0 and session.status == "exploring":
+        nav.observe_scan(world.scan(robot.pose), robot.pose)
+        cmd = session.step(robot.pose, t)
+        robot.step(cmd.v, cmd.w, 0.1)
+        t += 0.1
+    assert session.status == "done" and session.reason == "all scripted waypoints handled"
+    assert session.stats.goals == 2
+    (skipped, why), = session.stats.skipped
+    assert skipped.xy.tolist() == [4.5, 1.5] and ("unmapped" in why or "outside the map" in why)
+    assert robot.pose.distance_to(Pose2D(1.0, 2.2)) < 0.15
