@@ -46,18 +46,21 @@ def run(args: argparse.Namespace) -> dict:
     from robot_sim.robot.rig import Rig, RigConfig
     from robot_sim.world import ApartmentConfig, build_apartment
 
+    waypoints = load_waypoints(args.waypoints) if args.waypoints else None   # fail before building
+    if args.explorer == "camera" and args.no_camera:
+        raise ScenarioError("--explorer camera needs the camera (drop --no-camera)")
     apt_cfg = ApartmentConfig(seed=args.seed) if args.template is None else ApartmentConfig(seed=args.seed, template=args.template)
     rig_cfg = RigConfig(seed=args.seed, camera_enabled=not args.no_camera)
     with build_apartment(apt_cfg) as apt:
         rig = Rig(apt, rig_cfg)
         try:
-            return _explore(apt, rig, rig_cfg, args)
+            return _explore(apt, rig, rig_cfg, args, waypoints)
         finally:
             rig.set_velocity(0.0, 0.0)
             rig.close()
 
 
-def _explore(apt, rig, rig_cfg, args) -> dict:
+def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
     base = rig_cfg.base
     occ_cfg = OccupancyConfig(
         robot_radius_m=base.base_radius,
@@ -69,10 +72,8 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
                                                 w_max=min(1.5, base.max_angular_velocity)))
     start = Pose2D.from_matrix(rig.estimated_T_world_base(), "estimated pose")
     nav = Navigator(nav_cfg, start_xy=start.xy)
-    if args.explorer == "camera" and args.no_camera:
-        raise ScenarioError("--explorer camera needs the camera (drop --no-camera)")
-    if args.waypoints:
-        explorer, use_yaw = EXPLORERS["waypoints"](load_waypoints(args.waypoints)), True
+    if waypoints:
+        explorer, use_yaw = EXPLORERS["waypoints"](waypoints), True
     else:
         explorer, use_yaw = EXPLORERS[args.explorer](), args.explorer == "camera"
     session = ExplorationSession(nav, explorer, use_goal_yaw=use_yaw)
@@ -123,7 +124,7 @@ def _explore(apt, rig, rig_cfg, args) -> dict:
         "coverage_definition": "share of ground-truth cells reachable by the robot centre from the spawn "
                                "(inflation %.3f m) that the robot's map holds as free" % occ_cfg.inflation_radius_m,
         "camera_coverage": round(camera_coverage, 4),
-        "explorer": "waypoints" if args.waypoints else args.explorer,
+        "explorer": "waypoints" if waypoints else args.explorer,
         "sim_time_s": round(sim_s, 2),
         "wall_time_s": round(wall_s, 2),
         "path_length_m": round(path_len, 2),
