@@ -173,13 +173,13 @@ class WaypointExplorer:
 @dataclass(frozen=True)
 class CameraCoverageConfig:
     min_unseen_cells: int = 60           # unseen patches smaller than this (0.15 m^2) are ignored
-    view_distance_m: float = 2.2         # stand this far from the patch: a downward-pitched camera
+    view_distance_m: float = 2.4         # stand this far from the patch: a downward-pitched camera
                                          # misses the floor close in front (~1.7 m on the D435i mast)
     spent_fraction: float = 0.8          # a patch is done once this share of it has been seen
-    min_view_distance_m: float = 1.6     # ...and never closer than this
+    min_view_distance_m: float = 1.9     # ...and never closer than this
     view_search_radius_m: float = 1.5    # how far from the ideal viewpoint a free one may be
     max_attempts: int = 2                # visits to a patch before it counts as unseeable
-    same_patch_m: float = 0.5            # patch centres closer than this are the same patch
+    same_patch_m: float = 0.3            # targets closer than this are the same target
 
 
 @dataclass

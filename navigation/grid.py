@@ -67,6 +67,12 @@ class CostGrid:
         iy, ix = self.world_to_cell(np.array([x, y]))
         return bool(self.inside(iy, ix))
 
+    def with_inflation(self, inflation_radius_m: float) -> "CostGrid":
+        """The same map inflated differently (unknown still blocks where it did)."""
+        blocked = (self.clearance_m <= inflation_radius_m) | (self.blocked & (self.state == UNKNOWN))
+        return CostGrid(blocked=blocked, clearance_m=self.clearance_m, state=self.state, origin_xy=self.origin_xy,
+                        resolution=self.resolution, inflation_radius_m=float(inflation_radius_m))
+
     def _lookup(self, layer: np.ndarray, xy, outside):
         iy, ix = self.world_to_cell(xy)
         ok = self.inside(iy, ix)

@@ -32,6 +32,9 @@ class NavigatorConfig:
     max_replans: int = 25                # per goal
     max_planner_timeouts: int = 3        # consecutive
     escape_speed: float = 0.10
+    # Paths are planned this much further from obstacles when the map allows it, so that pure
+    # pursuit cutting a corner stays outside the hard inflation; else on the plain inflation.
+    preferred_extra_clearance_m: float = 0.08
     escape_timeout_s: float = 6.0
 
 
@@ -48,6 +51,7 @@ class NavStats:
     plan_ms: list[float] = field(default_factory=list)
     escapes: int = 0
     recoveries: int = 0
+    margin_plans: int = 0      # plans that kept the preferred extra clearance
 
 
 class Navigator:
@@ -138,7 +142,9 @@ class Navigator:
         if problem:
             self.goal_blocked = True
             return self._finish(UNREACHABLE, problem)
-        result: PlanResult = self.planner.plan(grid, pose.xy, self.goal.xy)
+        result = self._plan_with_margin(grid, pose)
+        if result is None:
+            result = self.planner.plan(grid, pose.xy, self.goal.xy)
         self.stats.plans += 1
         self.stats.plan_ms.append(result.plan_ms)
         if result.status == "ok":
@@ -161,6 +167,21 @@ class Navigator:
                 return self._finish(UNREACHABLE, f"{result.reason} ({self._timeouts} times)")
             return NavCommand(0.0, 0.0, ACTIVE, "planner timeout, retrying")
         raise NavigationError(f"unexpected plan status {result.status!r}")
+
+    def _plan_with_margin(self, grid: CostGrid, pose: Pose2D) -> PlanResult | None:
+        """A plan on the grid with the preferred extra clearance, or None when the start or goal
+        lack that clearance or no such path exists (then the plain grid decides)."""
+        extra = self.config.preferred_extra_clearance_m
+        if extra <= 0:
+            return None
+        roomy = grid.with_inflation(grid.inflation_radius_m + extra)
+        if roomy.blocked_at(pose.xy[None])[0] or goal_problem(roomy, self.goal.x, self.goal.y):
+            return None
+        result = self.planner.plan(roomy, pose.xy, self.goal.xy)
+        if not result.ok:
+            return None
+        self.stats.margin_plans += 1
+        return result
 
     def _escape_step(self, pose: Pose2D, t: float, grid: CostGrid) -> NavCommand:
         """Back out of an inflated zone along the shortest way to free space (forward or reverse,

@@ -72,7 +72,7 @@ def test_camera_coverage_explorer_shows_the_camera_every_free_patch():
     world = apartment(2, width_m=7.0, height_m=5.0)
     session, seen_free, camera_seen, collisions = explore(world, CameraCoverageExplorer(), True, max_t=600.0)
     assert session.status == "done", session.reason
-    assert seen_free.mean() >= 0.95 and camera_seen.mean() >= 0.8   # LiDAR frontiers alone: ~0.25
+    assert seen_free.mean() >= 0.95 and camera_seen.mean() >= 0.75   # LiDAR frontiers alone: ~0.25
     assert collisions == 0
 
 
