@@ -1,0 +1,281 @@
+"""Wheel dead reckoning and LiDAR-inertial-wheel odometry (scan-to-local-map ICP in an EKF).
+
+The LiDAR odometry follows FAST-LIO2's loosely analogous structure in 2-D: every scan is
+registered against a voxel-downsampled map of earlier scans around the robot (first observation
+of a voxel wins, so old, well-anchored points are not overwritten by later drifted ones), and the
+registration result corrects a filter that is propagated by wheel distance and gyro rate. The
+filter also estimates the gyro bias. The registration covariance comes from the point-to-line
+Hessian, so geometrically degenerate scans (a long corridor) leave the wheels in charge along
+the unconstrained direction.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.spatial import cKDTree
+
+from robot_sim.errors import SimError
+from robot_sim.robot.frames import wrap_angle
+
+
+@dataclass(frozen=True)
+class WheelModel:
+    """The robot's belief about its own wheel geometry (may differ from the true one)."""
+    wheel_radius: float
+    track_width: float
+
+    def body_motion(self, d_left: float, d_right: float) -> tuple[float, float]:
+        """Wheel rotation increments (rad) -> (distance along heading, heading change)."""
+        sl, sr = d_left * self.wheel_radius, d_right * self.wheel_radius
+        return (sl + sr) / 2.0, (sr - sl) / self.track_width
+
+
+def compose_pose2d(pose: np.ndarray, ds: float, dtheta: float) -> np.ndarray:
+    """Midpoint integration of an arc increment."""
+    x, y, th = pose
+    mid = th + dtheta / 2.0
+    return np.array([x + ds * math.cos(mid), y + ds * math.sin(mid), wrap_angle(th + dtheta)])
+
+
+class WheelOdometry:
+    """Dead reckoning from the encoders alone, kept for comparison."""
+
+    def __init__(self, model: WheelModel):
+        self.model = model
+        self.pose = np.zeros(3)
+
+    def update(self, d_left: float, d_right: float) -> np.ndarray:
+        ds, dth = self.model.body_motion(d_left, d_right)
+        self.pose = compose_pose2d(self.pose, ds, dth)
+        return self.pose
+
+
+@dataclass(frozen=True)
+class ScanMatcherConfig:
+    voxel_size: float = 0.05
+    map_radius: float = 10.0            # map points kept for matching around the robot
+    normal_neighbours: int = 6
+    max_normal_spread: float = 0.25     # sqrt(small/large eigenvalue): reject curved/noisy patches
+    max_iterations: int = 20
+    correspondence_distances: tuple[float, ...] = (0.5, 0.3, 0.2, 0.15)
+    huber_delta: float = 0.03
+    min_correspondences: int = 40
+    convergence_translation: float = 1e-4
+    convergence_rotation: float = 1e-4
+    keyframe_translation: float = 0.2
+    keyframe_rotation_deg: float = 10.0
+    covariance_inflation: float = 20.0  # Hessian covariance ignores correlated errors
+    min_residual_std: float = 0.01
+
+
+@dataclass
+class MatchResult:
+    pose: np.ndarray          # (3,) x, y, yaw of base in odom
+    covariance: np.ndarray    # (3, 3)
+    correspondences: int
+    rms_residual: float
+    iterations: int
+
+
+class LocalMapMatcher:
+    """Point-to-line ICP of a scan (base-frame points) against a voxel map in the odom frame."""
+
+    def __init__(self, cfg: ScanMatcherConfig):
+        self.cfg = cfg
+        self._voxels: dict[tuple[int, int], tuple[float, float]] = {}
+        self._tree: cKDTree | None = None
+        self._map_pts = np.zeros((0, 2))
+        self._map_normals = np.zeros((0, 2))
+        self._last_keyframe: np.ndarray | None = None
+
+    @property
+    def has_map(self) -> bool:
+        return self._tree is not None
+
+    @property
+    def num_map_points(self) -> int:
+        return len(self._voxels)
+
+    def wants_keyframe(self, pose: np.ndarray) -> bool:
+        if self._last_keyframe is None:
+            return True
+        d = np.hypot(*(pose[:2] - self._last_keyframe[:2]))
+        dth = abs(wrap_angle(pose[2] - self._last_keyframe[2]))
+        return d > self.cfg.keyframe_translation or dth > math.radians(self.cfg.keyframe_rotation_deg)
+
+    def insert(self, points_base: np.ndarray, pose: np.ndarray) -> None:
+        """Add a scan taken at `pose`; voxels already filled keep their first point."""
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
+        keys = np.floor(world / self.cfg.voxel_size).astype(np.int64)
+        for key, pt in zip(map(tuple, keys), world):
+            self._voxels.setdefault(key, (pt[0], pt[1]))
+        self._last_keyframe = pose.copy()
+        self._rebuild(pose)
+
+    def _rebuild(self, centre: np.ndarray) -> None:
+        pts = np.array(list(self._voxels.values()))
+        pts = pts[np.hypot(*(pts - centre[:2]).T) < self.cfg.map_radius]
+        k = self.cfg.normal_neighbours
+        if len(pts) <= k:
+            self._tree = None
+            return
+        tree = cKDTree(pts)
+        _, idx = tree.query(pts, k=k + 1)
+        nb = pts[idx]                                  # (n, k+1, 2)
+        centred = nb - nb.mean(axis=1, keepdims=True)
+        cov = np.einsum("nki,nkj->nij", centred, centred) / (k + 1)
+        evals, evecs = np.linalg.eigh(cov)             # ascending
+        spread = np.sqrt(np.maximum(evals[:, 0], 0) / np.maximum(evals[:, 1], 1e-12))
+        good = spread < self.cfg.max_normal_spread
+        self._map_pts = pts[good]
+        self._map_normals = evecs[good, :, 0]
+        self._tree = cKDTree(self._map_pts) if good.sum() > k else None
+
+    def match(self, points_base: np.ndarray, initial: np.ndarray) -> MatchResult | None:
+        """None when too few correspondences support a pose (the caller counts that)."""
+        cfg = self.cfg
+        if self._tree is None or len(points_base) < cfg.min_correspondences:
+            return None
+        pose = initial.astype(float).copy()
+        gates = cfg.correspondence_distances
+        it = 0
+        H = np.eye(3)
+        r = w = np.zeros(0)
+        for it in range(1, cfg.max_iterations + 1):
+            gate = gates[min(it - 1, len(gates) - 1)]
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
+            dist, idx = self._tree.query(world, k=1, distance_upper_bound=gate)
+            ok = np.isfinite(dist)
+            if ok.sum() < cfg.min_correspondences:
+                return None
+            q, n, pb, pw = self._map_pts[idx[ok]], self._map_normals[idx[ok]], points_base[ok], world[ok]
+            r = np.einsum("ij,ij->i", n, pw - q)
+            dp = np.stack([-s * pb[:, 0] - c * pb[:, 1], c * pb[:, 0] - s * pb[:, 1]], axis=1)
+            J = np.column_stack([n[:, 0], n[:, 1], np.einsum("ij,ij->i", n, dp)])
+            a = np.abs(r)
+            w = np.where(a <= cfg.huber_delta, 1.0, cfg.huber_delta / np.maximum(a, 1e-12))
+            H = J.T @ (J * w[:, None])
+            g = J.T @ (w * r)
+            delta = -np.linalg.solve(H + 1e-9 * np.eye(3), g)
+            pose += delta
+            pose[2] = wrap_angle(pose[2])
+            if (np.hypot(delta[0], delta[1]) < cfg.convergence_translation
+                    and abs(delta[2]) < cfg.convergence_rotation and it >= len(gates)):
+                break
+        dof = max(len(r) - 3, 1)
+        sigma2 = max(float(np.sum(w * r * r)) / dof, cfg.min_residual_std ** 2)
+        cov = cfg.covariance_inflation * sigma2 * np.linalg.inv(H + 1e-9 * np.eye(3))
+        return MatchResult(pose, cov, int(len(r)), float(np.sqrt(np.mean(r * r))), it)
+
+
+@dataclass(frozen=True)
+class LidarOdometryConfig:
+    """Filter noise model. State: x, y, yaw of base_link in odom, gyro bias."""
+    distance_noise_rel: float = 0.02         # wheel distance error per metre (slip, radius)
+    lateral_noise_rel: float = 0.01          # sideways slip per metre
+    gyro_noise_density: float = 0.0015       # rad/s/sqrt(Hz)
+    gyro_bias_random_walk: float = 0.0002    # rad/s/sqrt(s)
+    initial_bias_std: float = 0.005          # rad/s
+    empty_scan_inflation: tuple[float, float, float] = (0.01 ** 2, 0.01 ** 2, math.radians(0.5) ** 2)
+    gate_chi2: float = 25.0                  # Mahalanobis gate on the registration innovation
+    matcher: ScanMatcherConfig = field(default_factory=ScanMatcherConfig)
+
+
+@dataclass
+class OdometryStats:
+    scans: int = 0
+    updates: int = 0
+    empty_scans: int = 0
+    match_failures: int = 0
+    gated_out: int = 0
+
+
+def _residual_with_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    d[2] = wrap_angle(d[2])
+    return d
+
+
+_H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0]])
+
+
+class LidarOdometry:
+    """EKF over (x, y, yaw, gyro bias), predicted by wheels + gyro, corrected by scan matching."""
+
+    def __init__(self, cfg: LidarOdometryConfig, wheel_model: WheelModel):
+        self.cfg = cfg
+        self.wheel_model = wheel_model
+        self.matcher = LocalMapMatcher(cfg.matcher)
+        self.ekf = ExtendedKalmanFilter(dim_x=4, dim_z=3)
+        self.ekf.x = np.zeros(4)
+        self.ekf.P = np.diag([1e-6, 1e-6, 1e-6, cfg.initial_bias_std ** 2])
+        self.stats = OdometryStats()
+
+    @property
+    def pose(self) -> np.ndarray:
+        return self.ekf.x[:3].copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        return self.ekf.P[:3, :3].copy()
+
+    @property
+    def gyro_bias(self) -> float:
+        return float(self.ekf.x[3])
+
+    def predict(self, d_left: float, d_right: float, gyro_rate: float, dt: float) -> None:
+        """Propagate with the wheel distance and the bias-corrected gyro heading change."""
+        if dt <= 0:
+            raise SimError(f"odometry predict needs dt > 0, got {dt}")
+        cfg = self.cfg
+        ds, _ = self.wheel_model.body_motion(d_left, d_right)
+        x, y, th, b = self.ekf.x
+        dth = (gyro_rate - b) * dt
+        mid = th + dth / 2.0
+        cm, sm = math.cos(mid), math.sin(mid)
+        self.ekf.x = np.array([x + ds * cm, y + ds * sm, wrap_angle(th + dth), b])
+        F = np.eye(4)
+        F[0, 2], F[1, 2] = -ds * sm, ds * cm
+        F[0, 3], F[1, 3], F[2, 3] = ds * sm * dt / 2.0, -ds * cm * dt / 2.0, -dt
+        # Noise: body-frame distance/lateral, gyro white noise, bias walk.
+        var_s = (cfg.distance_noise_rel * abs(ds)) ** 2 + 1e-10
+        var_l = (cfg.lateral_noise_rel * abs(ds)) ** 2 + 1e-10
+        Rm = np.array([[cm, -sm], [sm, cm]])
+        Q = np.zeros((4, 4))
+        Q[:2, :2] = Rm @ np.diag([var_s, var_l]) @ Rm.T
+        Q[2, 2] = cfg.gyro_noise_density ** 2 * dt
+        Q[3, 3] = cfg.gyro_bias_random_walk ** 2 * dt
+        self.ekf.P = F @ self.ekf.P @ F.T + Q
+
+    def update_scan(self, points_base: np.ndarray) -> bool:
+        """Register a scan and correct the filter. False (and counted) when no update was made."""
+        self.stats.scans += 1
+        if len(points_base) == 0:
+            self.stats.empty_scans += 1
+            self.ekf.P[:3, :3] += np.diag(self.cfg.empty_scan_inflation)
+            return False
+        if not self.matcher.has_map:
+            self.matcher.insert(points_base, self.pose)
+            return False
+        result = self.matcher.match(points_base, self.pose)
+        if result is None:
+            self.stats.match_failures += 1
+            return False
+        innovation = _residual_with_angle(result.pose, self.ekf.x[:3])
+        S = _H @ self.ekf.P @ _H.T + result.covariance
+        if float(innovation @ np.linalg.solve(S, innovation)) > self.cfg.gate_chi2:
+            self.stats.gated_out += 1
+            return False
+        self.ekf.update(result.pose, HJacobian=lambda _x: _H, Hx=lambda x: _H @ x,
+                        R=result.covariance, residual=_residual_with_angle)
+        self.ekf.x[2] = wrap_angle(self.ekf.x[2])
+        self.stats.updates += 1
+        pose = self.pose
+        if self.matcher.wants_keyframe(pose):
+            self.matcher.insert(points_base, pose)
+        return True
