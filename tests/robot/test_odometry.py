@@ -1,0 +1,114 @@
+import math
+
+import numpy as np
+import pytest
+
+from robot_sim.robot import frames
+from robot_sim.robot.odometry import (LidarOdometry, LidarOdometryConfig, LocalMapMatcher, ScanMatcherConfig,
+                                      WheelModel)
+from robot_sim.robot.rig import Rig, RigConfig
+
+MODEL = WheelModel(wheel_radius=0.06, track_width=0.34)
+
+
+def _room_points(pose, rng, n=360, noise=0.02):
+    """Synthetic 2-D scan (base frame) of a 6 x 4 m rectangular room with a pillar."""
+    x0, y0, th = pose
+    angles = np.arange(n) * 2 * math.pi / n
+    pts = []
+    for a in angles:
+        d = np.array([math.cos(a + th), math.sin(a + th)])
+        best = np.inf
+        for axis, wall in ((0, 3.0), (0, -3.0), (1, 2.0), (1, -2.0)):
+            if abs(d[axis]) > 1e-9:
+                t = (wall - (x0, y0)[axis]) / d[axis]
+                if t > 0:
+                    best = min(best, t)
+        # square pillar [1, 1.4] x [0.5, 0.9]
+        for axis, lo, hi in ((0, 1.0, 1.4), (1, 0.5, 0.9)):
+            if abs(d[axis]) > 1e-9:
+                for face in (lo, hi):
+                    t = (face - (x0, y0)[axis]) / d[axis]
+                    q = np.array([x0, y0]) + t * d
+                    other = 1 - axis
+                    lo2, hi2 = ((0.5, 0.9) if axis == 0 else (1.0, 1.4))
+                    if t > 0 and lo2 <= q[other] <= hi2:
+                        best = min(best, t)
+        r = best + rng.normal(0, noise)
+        pts.append((r * math.cos(a), r * math.sin(a)))
+    return np.array(pts)
+
+
+def test_icp_recovers_a_known_motion():
+    rng = np.random.default_rng(0)
+    matcher = LocalMapMatcher(ScanMatcherConfig())
+    matcher.insert(_room_points((0, 0, 0), rng), np.zeros(3))
+    truth = np.array([0.25, -0.12, math.radians(6)])
+    result = matcher.match(_room_points(truth, rng), np.zeros(3))
+    assert result is not None
+    assert np.hypot(*(result.pose[:2] - truth[:2])) < 0.01
+    assert abs(result.pose[2] - truth[2]) < math.radians(0.3)
+    assert np.all(np.linalg.eigvalsh(result.covariance) > 0)
+
+
+def test_empty_scan_skips_the_update_inflates_covariance_and_is_counted():
+    odo = LidarOdometry(LidarOdometryConfig(), MODEL)
+    odo.predict(1.0, 1.0, 0.0, 0.1)
+    before = odo.covariance.copy()
+    pose = odo.pose
+    assert odo.update_scan(np.zeros((0, 2))) is False
+    assert odo.stats.empty_scans == 1 and odo.stats.updates == 0
+    assert np.all(np.diag(odo.covariance) > np.diag(before))
+    assert np.allclose(odo.pose, pose)
+
+
+def test_rig_survives_scans_without_returns(world_without_walls):
+    rig = Rig(world_without_walls, RigConfig(camera_enabled=False))
+    rig.set_velocity(0.3, 0.2)
+    rig.step(1.0)
+    stats = rig.odometry_stats
+    assert stats.empty_scans == stats.scans >= 10
+    est = rig.estimated_pose()
+    assert np.all(np.isfinite(est.T_odom_base)) and np.all(np.isfinite(est.covariance))
+    assert est.covariance[0, 0] > 1e-4        # uncertainty grows without LiDAR corrections
+
+
+def test_pose_is_published_at_the_odometry_rate_with_covariance(world):
+    rig = Rig(world, RigConfig(camera_enabled=False), spawn_pose=(-1.0, -0.5, 0.0))
+    rig.set_velocity(0.3, 0.0)
+    stamps = []
+    for _ in range(60):
+        rig.step(1 / 240 * 4)
+        stamps.append(rig.estimated_pose().stamp)
+    rate = (len(set(stamps)) - 1) / (stamps[-1] - stamps[0])
+    assert rate >= 10.0
+    cov = rig.estimated_pose().covariance
+    assert cov.shape == (3, 3) and np.allclose(cov, cov.T) and np.all(np.linalg.eigvalsh(cov) > 0)
+
+
+def _pose_error(rig, T_world_base_est):
+    x, y, th = frames.pose2d_from_se3(rig.true_pose())
+    xe, ye, the = frames.pose2d_from_se3(T_world_base_est)
+    return math.hypot(x - xe, y - ye), abs(frames.wrap_angle(th - the))
+
+
+def test_lidar_odometry_beats_dead_reckoning_on_a_short_drive(world):
+    rig = Rig(world, RigConfig(camera_enabled=False, seed=4), spawn_pose=(-1.0, -0.5, 0.0))
+    distance = 0.0
+    prev = rig.true_pose()[:2, 3].copy()
+    for _ in range(2):                          # two laps of a 1.8 m square with rounded corners
+        for _ in range(4):
+            for v, w, t in ((0.5, 0.0, 3.6), (0.2, 1.0, math.pi / 2)):
+                rig.set_velocity(v, w)
+                for _ in range(int(t / 0.1)):
+                    rig.step(0.1)
+                    cur = rig.true_pose()[:2, 3].copy()
+                    distance += np.hypot(*(cur - prev))
+                    prev = cur
+    assert distance > 15.0
+    assert rig.collision_events == 0
+    lidar_err, lidar_heading = _pose_error(rig, rig.estimated_T_world_base())
+    wheel_err, wheel_heading = _pose_error(rig, rig.T_world_odom @ rig.wheel_odometry_pose().T_odom_base)
+    assert lidar_err < wheel_err and lidar_heading < wheel_heading
+    assert lidar_err / distance < 0.01
+    assert rig.odometry_stats.updates > 0.9 * rig.odometry_stats.scans
