@@ -53,3 +53,26 @@ def lidar_topdown(points_xy: np.ndarray, size_px: int = 480, half_extent_m: floa
     for x, y in points_xy:
         cv2.circle(img, to_px(x, y), 2, (200, 30, 30), -1)
     return img
+
+
+PATH_COLOURS = {"true": (20, 20, 20), "lidar_odometry": (30, 150, 40), "wheel_odometry": (220, 60, 30)}
+
+
+def route_map(free: np.ndarray, origin_xy, resolution: float, paths: dict, px_per_m: float = 60.0) -> np.ndarray:
+    """Top-down map: free space light, obstacles dark, one polyline per named path."""
+    ny, nx = free.shape
+    scale = px_per_m * resolution
+    base = np.where(free, 245, 120).astype(np.uint8)[::-1]          # row 0 = max y (north up)
+    img = cv2.resize(base, (int(nx * scale), int(ny * scale)), interpolation=cv2.INTER_NEAREST)
+    img = np.stack([img] * 3, axis=2).copy()
+    h = img.shape[0]
+    for name, pts in paths.items():
+        pts = np.asarray(pts)
+        if len(pts) < 2:
+            continue
+        px = np.stack([(pts[:, 0] - origin_xy[0]) * px_per_m, h - (pts[:, 1] - origin_xy[1]) * px_per_m], axis=1)
+        cv2.polylines(img, [np.round(px).astype(np.int32)], False, PATH_COLOURS.get(name, (0, 0, 255)), 1,
+                      lineType=cv2.LINE_AA)
+    for i, (name, colour) in enumerate(PATH_COLOURS.items()):
+        cv2.putText(img, name, (8, 18 + 16 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.45, colour, 1, cv2.LINE_AA)
+    return img

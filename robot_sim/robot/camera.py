@@ -111,6 +111,7 @@ class D435iCamera:
         self._P = projection_matrix(cfg)
         self._P_flat = self._P.T.reshape(-1).tolist()
         self.K = intrinsics_from_projection(self._P, cfg.width, cfg.height)
+        self._columns = np.arange(cfg.width, dtype=np.float32)[None, :]
 
     def render(self, T_world_cam: np.ndarray):
         """Returns (rgb uint8, clean z-depth float32 with NaN for no hit, seg int32 or None)."""
@@ -134,32 +135,30 @@ class D435iCamera:
     def apply_sensor_model(self, rgb: np.ndarray, depth_true: np.ndarray):
         """D435i artefacts on a clean render; see the module docstring."""
         cfg = self.cfg
-        z = depth_true.astype(np.float64)
-        invalid = ~np.isfinite(z) | (z < cfg.min_range) | (z > cfg.max_range)
-        zf = np.where(np.isfinite(z), z, cfg.far_clip)
-        # Depth discontinuities: the largest relative jump to a 4-neighbour.
-        jump = np.zeros_like(zf)
+        z = depth_true.astype(np.float32, copy=False)
+        zf = np.where(np.isfinite(z), z, np.float32(cfg.far_clip))
+        invalid = (zf < cfg.min_range) | (zf > cfg.max_range)
+        # Depth discontinuities: the largest jump to a 4-neighbour, relative to the depth.
         dx = np.abs(np.diff(zf, axis=1))
         dy = np.abs(np.diff(zf, axis=0))
-        jump[:, 1:] = np.maximum(jump[:, 1:], dx)
-        jump[:, :-1] = np.maximum(jump[:, :-1], dx)
-        jump[1:, :] = np.maximum(jump[1:, :], dy)
-        jump[:-1, :] = np.maximum(jump[:-1, :], dy)
+        jump = np.zeros_like(zf)
+        np.maximum(jump[:, 1:], dx, out=jump[:, 1:])
+        np.maximum(jump[:, :-1], dx, out=jump[:, :-1])
+        np.maximum(jump[1:, :], dy, out=jump[1:, :])
+        np.maximum(jump[:-1, :], dy, out=jump[:-1, :])
         invalid |= jump > cfg.edge_threshold * zf
         # Stereo occlusion: a pixel is lost when something to its right lands at or left of it
         # in the right imager (u_right = u - fx B / z).
-        u = np.arange(cfg.width, dtype=np.float64)[None, :]
-        u_right = u - self.K[0, 0] * cfg.stereo_baseline / zf
-        right_min = np.minimum.accumulate(u_right[:, ::-1], axis=1)[:, ::-1]
-        shadow = np.empty_like(invalid)
-        shadow[:, :-1] = right_min[:, 1:] < u_right[:, :-1] - 0.5
-        shadow[:, -1] = False
-        invalid |= shadow
-        invalid |= self.rng.random(z.shape) < cfg.dropout_probability
-        noisy = zf + self.rng.standard_normal(z.shape) * cfg.depth_noise_k * zf * zf
+        u_right = self._columns - np.float32(self.K[0, 0] * cfg.stereo_baseline) / zf
+        right_min = np.minimum.accumulate(u_right[:, :0:-1], axis=1)[:, ::-1]   # min over columns > u
+        invalid[:, :-1] |= right_min < u_right[:, :-1] - 0.5
+        if cfg.dropout_probability > 0:
+            invalid |= self.rng.random(z.shape, dtype=np.float32) < cfg.dropout_probability
+        noisy = zf + self.rng.standard_normal(z.shape, dtype=np.float32) * (np.float32(cfg.depth_noise_k) * zf * zf)
         if cfg.depth_quantum > 0:
-            noisy = np.round(noisy / cfg.depth_quantum) * cfg.depth_quantum
+            noisy = np.round(noisy / np.float32(cfg.depth_quantum)) * np.float32(cfg.depth_quantum)
         noisy[invalid] = np.nan
         if cfg.rgb_noise_std > 0:
-            rgb = np.clip(rgb + self.rng.normal(0.0, cfg.rgb_noise_std, rgb.shape), 0, 255).astype(np.uint8)
-        return rgb, noisy.astype(np.float32)
+            noise = self.rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(cfg.rgb_noise_std)
+            rgb = np.clip(rgb + noise, 0, 255).astype(np.uint8)
+        return rgb, noisy

@@ -3,8 +3,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 import pybullet as p
 import pybullet_data
+
+
+@dataclass
+class FreeGrid:
+    free: np.ndarray
+    origin_xy: tuple
+    resolution: float
 
 
 @dataclass
@@ -15,6 +23,22 @@ class FixtureWorld:
     spawn_pose: tuple = (0.0, 0.0, 0.0)
     time_step: float = 1.0 / 240.0
     bounds: tuple = (-4.0, -3.0, 4.0, 3.0)
+
+    def free_space_grid(self, resolution: float = 0.05, clearance: float = 0.0) -> FreeGrid:
+        """Same contract as Apartment.free_space_grid, from the bodies' AABBs."""
+        x0, y0, x1, y1 = self.bounds
+        nx, ny = int(round((x1 - x0) / resolution)), int(round((y1 - y0) / resolution))
+        xs = x0 + (np.arange(nx) + 0.5) * resolution
+        ys = y0 + (np.arange(ny) + 0.5) * resolution
+        X, Y = np.meshgrid(xs, ys)
+        free = np.ones((ny, nx), dtype=bool)
+        for body in self.static_body_ids:
+            lo, hi = p.getAABB(body, physicsClientId=self.client)
+            if hi[2] < 0.01 or lo[2] > 1.4:
+                continue
+            free &= ~((X > lo[0] - clearance) & (X < hi[0] + clearance)
+                      & (Y > lo[1] - clearance) & (Y < hi[1] + clearance))
+        return FreeGrid(free, (x0, y0), resolution)
 
     def close(self) -> None:
         p.disconnect(self.client)
