@@ -5,8 +5,10 @@ The robot is driven only through wheel motor velocity targets with force limits,
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field
 
@@ -184,6 +186,21 @@ def clip_velocity(cfg: DiffDriveConfig, v: float, w: float) -> VelocityCommandRe
     return VelocityCommandReport((v, w), (v_c, w_c), bool(reasons), tuple(reasons))
 
 
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """Point fd 1 at /dev/null for C-level prints; Python's own stdout is flushed first."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
 class DiffDriveBase:
     """One robot body in a pybullet client, commanded by body velocities through wheel motors."""
 
@@ -195,20 +212,28 @@ class DiffDriveBase:
             with os.fdopen(fd, "w") as f:
                 f.write(urdf_text(cfg))
             x, y, yaw = pose_xy_yaw
-            self.body_id = p.loadURDF(path, [x, y, 0.0005], p.getQuaternionFromEuler([0, 0, yaw]),
-                                      physicsClientId=client)
+            # Fixed links (chassis, casters, mast, sensor heads) merge into one rigid base: same
+            # dynamics, far cheaper to step than a 9-link multibody.
+            with _c_stdout_silenced():     # the merge logs every link to C stdout
+                self.body_id = p.loadURDF(path, [x, y, 0.0005], p.getQuaternionFromEuler([0, 0, yaw]),
+                                          flags=p.URDF_MERGE_FIXED_LINKS, physicsClientId=client)
         finally:
             os.remove(path)
         self.link_index = {p.getJointInfo(self.body_id, j, physicsClientId=client)[12].decode(): j
                            for j in range(p.getNumJoints(self.body_id, physicsClientId=client))}
+        if set(self.link_index) != set(WHEEL_LINKS):
+            raise SimError(f"robot URDF should keep only the wheels as links, got {sorted(self.link_index)}")
         self.wheel_joints = [self.link_index[n] for n in WHEEL_LINKS]
         for j in self.wheel_joints:
             p.changeDynamics(self.body_id, j, lateralFriction=cfg.wheel_lateral_friction,
                              rollingFriction=cfg.wheel_rolling_friction,
                              spinningFriction=cfg.wheel_spinning_friction, physicsClientId=client)
-        for n in CASTER_LINKS:
-            p.changeDynamics(self.body_id, self.link_index[n], lateralFriction=cfg.caster_friction,
-                             rollingFriction=0.0, spinningFriction=0.0, physicsClientId=client)
+        # The merged base carries the caster balls: their low friction is the base's friction.
+        p.changeDynamics(self.body_id, -1, lateralFriction=cfg.caster_friction,
+                         rollingFriction=0.0, spinningFriction=0.0, physicsClientId=client)
+        # pybullet reports the base's inertial (COM) frame; keep the offset to recover base_link.
+        info = p.getDynamicsInfo(self.body_id, -1, physicsClientId=client)
+        self._T_com_base = frames.se3_inverse(frames.se3_from_pos_quat(info[3], info[4]))
         self._target = (0.0, 0.0)   # clipped (v, w) the user asked for
         self._current = (0.0, 0.0)  # acceleration-limited ramp actually sent to the motors
         self._send_wheels(0.0, 0.0)
@@ -249,13 +274,12 @@ class DiffDriveBase:
         return states[0][0], states[1][0]
 
     def T_world_base(self) -> np.ndarray:
+        """True base_link pose (REP-105: on the ground under the robot centre)."""
         pos, quat = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
-        return frames.se3_from_pos_quat(pos, quat)
+        return frames.se3_from_pos_quat(pos, quat) @ self._T_com_base
 
     def pose2d(self) -> tuple[float, float, float]:
-        pos, quat = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
-        x, y, z, w = quat
-        return pos[0], pos[1], math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        return frames.pose2d_from_se3(self.T_world_base())
 
     def yaw_rate(self) -> float:
         return p.getBaseVelocity(self.body_id, physicsClientId=self.client)[1][2]

@@ -7,6 +7,7 @@ Depth model (on top of the exact rendered z-depth):
 - no depth in the stereo occlusion band left of foreground objects (background the right imager
   cannot see, baseline `stereo_baseline`);
 - sparse random dropouts; 1 mm quantisation (the z16 format).
+Colour gets mild Gaussian sensor noise.
 Invalid depth is NaN. K is derived from the projection matrix actually used for rendering, with
 pixel centres at integer coordinates (pixel (0, 0) covers [-0.5, 0.5]^2).
 """
@@ -21,6 +22,7 @@ import pybullet as p
 from robot_sim.errors import SimError
 from robot_sim.robot import frames
 
+RGB_NOISE_BANK = 8
 RENDERERS = {"tiny": p.ER_TINY_RENDERER, "opengl": p.ER_BULLET_HARDWARE_OPENGL}
 
 
@@ -112,6 +114,11 @@ class D435iCamera:
         self._P_flat = self._P.T.reshape(-1).tolist()
         self.K = intrinsics_from_projection(self._P, cfg.width, cfg.height)
         self._columns = np.arange(cfg.width, dtype=np.float32)[None, :]
+        # Colour noise is drawn from a small bank of pre-drawn frames: fresh Gaussian colour noise
+        # for every frame would cost more than the rest of the sensor model.
+        self._rgb_noise_bank = np.round(
+            rng.standard_normal((RGB_NOISE_BANK, cfg.height, cfg.width, 3)) * cfg.rgb_noise_std).astype(np.int16) \
+            if cfg.rgb_noise_std > 0 else np.zeros((0,), dtype=np.int16)
 
     def render(self, T_world_cam: np.ndarray):
         """Returns (rgb uint8, clean z-depth float32 with NaN for no hit, seg int32 or None)."""
@@ -159,6 +166,6 @@ class D435iCamera:
             noisy = np.round(noisy / np.float32(cfg.depth_quantum)) * np.float32(cfg.depth_quantum)
         noisy[invalid] = np.nan
         if cfg.rgb_noise_std > 0:
-            noise = self.rng.standard_normal(rgb.shape, dtype=np.float32) * np.float32(cfg.rgb_noise_std)
-            rgb = np.clip(rgb + noise, 0, 255).astype(np.uint8)
+            noise = self._rgb_noise_bank[self.rng.integers(len(self._rgb_noise_bank))]
+            rgb = np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
         return rgb, noisy
