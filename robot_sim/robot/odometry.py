@@ -56,9 +56,10 @@ class WheelOdometry:
 @dataclass(frozen=True)
 class ScanMatcherConfig:
     voxel_size: float = 0.05
+    view_sectors: int = 4               # per voxel, one point per viewing-direction sector
     map_radius: float = 10.0            # map points kept for matching around the robot
-    normal_neighbours: int = 6
-    max_normal_spread: float = 0.25     # sqrt(small/large eigenvalue): reject curved/noisy patches
+    normal_neighbours: int = 8
+    max_normal_spread: float = 0.35     # sqrt(small/large eigenvalue): reject curved/noisy patches
     max_iterations: int = 20
     correspondence_distances: tuple[float, ...] = (0.5, 0.3, 0.2, 0.15)
     huber_delta: float = 0.03
@@ -85,10 +86,12 @@ class LocalMapMatcher:
 
     def __init__(self, cfg: ScanMatcherConfig):
         self.cfg = cfg
-        self._voxels: dict[tuple[int, int], tuple[float, float]] = {}
+        # (ix, iy, view sector) -> (x, y, viewpoint x, viewpoint y). Keeping the viewing side
+        # apart keeps both faces of a thin wall, and lets matching refuse the face it cannot see.
+        self._voxels: dict[tuple[int, int, int], tuple[float, float, float, float]] = {}
         self._tree: cKDTree | None = None
         self._map_pts = np.zeros((0, 2))
-        self._map_normals = np.zeros((0, 2))
+        self._map_normals = np.zeros((0, 2))     # oriented towards the side they were seen from
         self._last_keyframe: np.ndarray | None = None
 
     @property
@@ -111,14 +114,19 @@ class LocalMapMatcher:
         c, s = math.cos(pose[2]), math.sin(pose[2])
         world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
         keys = np.floor(world / self.cfg.voxel_size).astype(np.int64)
-        for key, pt in zip(map(tuple, keys), world):
-            self._voxels.setdefault(key, (pt[0], pt[1]))
+        look = np.arctan2(pose[1] - world[:, 1], pose[0] - world[:, 0])
+        sector = np.floor((look + math.pi) / (2 * math.pi) * self.cfg.view_sectors).astype(np.int64)
+        sector %= self.cfg.view_sectors
+        vx, vy = float(pose[0]), float(pose[1])
+        for kx, ky, sec, pt in zip(keys[:, 0].tolist(), keys[:, 1].tolist(), sector.tolist(), world.tolist()):
+            self._voxels.setdefault((kx, ky, sec), (pt[0], pt[1], vx, vy))
         self._last_keyframe = pose.copy()
         self._rebuild(pose)
 
     def _rebuild(self, centre: np.ndarray) -> None:
-        pts = np.array(list(self._voxels.values()))
-        pts = pts[np.hypot(*(pts - centre[:2]).T) < self.cfg.map_radius]
+        data = np.array(list(self._voxels.values()))
+        data = data[np.hypot(*(data[:, :2] - centre[:2]).T) < self.cfg.map_radius]
+        pts, views = data[:, :2], data[:, 2:]
         k = self.cfg.normal_neighbours
         if len(pts) <= k:
             self._tree = None
@@ -131,8 +139,10 @@ class LocalMapMatcher:
         evals, evecs = np.linalg.eigh(cov)             # ascending
         spread = np.sqrt(np.maximum(evals[:, 0], 0) / np.maximum(evals[:, 1], 1e-12))
         good = spread < self.cfg.max_normal_spread
+        normals = evecs[good, :, 0]
+        facing = np.einsum("ij,ij->i", normals, views[good] - pts[good])
         self._map_pts = pts[good]
-        self._map_normals = evecs[good, :, 0]
+        self._map_normals = normals * np.where(facing < 0, -1.0, 1.0)[:, None]
         self._tree = cKDTree(self._map_pts) if good.sum() > k else None
 
     def match(self, points_base: np.ndarray, initial: np.ndarray) -> MatchResult | None:
@@ -151,6 +161,9 @@ class LocalMapMatcher:
             world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
             dist, idx = self._tree.query(world, k=1, distance_upper_bound=gate)
             ok = np.isfinite(dist)
+            safe = np.where(ok, idx, 0)
+            # A surface seen from the other side (the far face of a wall) is not a match.
+            ok &= np.einsum("ij,ij->i", self._map_normals[safe], pose[:2] - self._map_pts[safe]) > 0
             if ok.sum() < cfg.min_correspondences:
                 return None
             q, n, pb, pw = self._map_pts[idx[ok]], self._map_normals[idx[ok]], points_base[ok], world[ok]
