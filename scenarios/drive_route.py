@@ -21,9 +21,9 @@ _NEIGHBOURS = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1,
 
 @dataclass(frozen=True)
 class RouteConfig:
-    margin: float = 0.06             # planning clearance = robot radius + margin
-    centre_weight: float = 4.0       # extra cost per cell near obstacles (keeps to the middle)
-    centre_distance: float = 0.35    # metres from the grown obstacles beyond which cost is flat
+    margin: float = 0.08             # planning clearance = robot radius + margin
+    centre_weight: float = 6.0       # extra cost per cell near obstacles (keeps to the middle)
+    centre_distance: float = 0.4     # metres from the grown obstacles beyond which cost is flat
     min_leg_length: float = 2.0      # random goals at least this far (straight line)
     waypoint_spacing: float = 0.15
 

@@ -6,6 +6,7 @@ The robot is driven only through wheel motor velocity targets with force limits,
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import math
 import os
 import sys
@@ -196,6 +197,7 @@ def _c_stdout_silenced():
         os.dup2(devnull, 1)
         yield
     finally:
+        ctypes.CDLL(None).fflush(None)   # C stdio buffers still hold the text: drop it too
         os.dup2(saved, 1)
         os.close(saved)
         os.close(devnull)

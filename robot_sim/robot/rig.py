@@ -252,6 +252,8 @@ class Rig:
             other = c[2]
             if other not in bodies or other in hits:
                 continue
+            if c[8] > 0.0:       # within the contact margin but not touching
+                continue
             on_floor = c[6][2] < self.config.floor_contact_height and abs(c[7][2]) > 0.9
             if not on_floor:
                 hits[other] = c
