@@ -22,6 +22,9 @@ from robot_sim.robot.odometry import LidarOdometry, LidarOdometryConfig, Odometr
 from robot_sim.robot.proprio import EncoderConfig, GyroConfig, Gyro, WheelEncoders
 
 _EPS = 1e-9
+# Pose jump (m, quaternion units) between two Rig.step calls that counts as a teleport; resting
+# objects jitter by ~1e-6 and must not be woken by that.
+TELEPORT_THRESHOLD = 1e-3
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,10 @@ class RigConfig:
     odometry_rate_hz: float = 60.0          # filter propagation = T_odom_base publication rate
     camera_enabled: bool = True
     collision_check_every: int = 4          # physics steps between contact checks
+    # Let Bullet deactivate world objects that have come to rest (they wake on contact). Resting
+    # objects otherwise cost most of the physics step. Objects the world teleports (relocation
+    # events) are woken at the start of the next Rig.step, so they fall and settle normally.
+    sleep_resting_objects: bool = True
     floor_contact_height: float = 0.01      # contacts below this with a vertical normal = floor
     # The robot's belief about its wheels differs from the truth by these fractions, as after a
     # factory calibration (tyre compression, contact width).
@@ -95,6 +102,7 @@ class Rig:
     def __init__(self, world, config: RigConfig | None = None,
                  spawn_pose: tuple[float, float, float] | None = None):
         self.config = cfg = config or RigConfig()
+        self._world = world
         if isinstance(world, int):
             self.client = world
             self.static_body_ids = frozenset(p.getBodyUniqueId(i, physicsClientId=world)
@@ -141,6 +149,8 @@ class Rig:
         self._next_scan = 0.0
         self._next_camera = 0.0
         self._in_contact: set[int] = set()
+        self._object_poses: dict[int, np.ndarray] = {}
+        self._manage_object_sleep()
         self._scan: Scan | None = None
         self._frame: CameraFrame | None = None
         self._estimate = PoseEstimate(0.0, np.eye(4), self.odometry.covariance)
@@ -156,6 +166,7 @@ class Rig:
         if not (dt >= 0 and math.isfinite(dt)):
             raise SimError(f"Rig.step needs a finite dt >= 0, got {dt!r}")
         self._target_time += dt
+        self._manage_object_sleep()
         h = 1.0 / self.config.physics_hz
         while self.sim_time + h / 2 <= self._target_time:
             self._physics_step(h)
@@ -211,6 +222,24 @@ class Rig:
         rgb, depth = self.camera.apply_sensor_model(rgb, depth)
         return CameraFrame(rgb, depth, self.camera.K.copy(), t, T_est, T_true, seg)
 
+    def _manage_object_sleep(self) -> None:
+        """Enable sleeping for (new) objects and wake any object moved since the last check."""
+        if not self.config.sleep_resting_objects or isinstance(self._world, int):
+            return
+        c = self.client
+        objects = frozenset(getattr(self._world, "object_body_ids", ()))
+        for body in objects:
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=c)
+            pose = np.array(pos + orn)
+            last = self._object_poses.get(body)
+            if last is None:
+                p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=c)
+            elif np.max(np.abs(pose - last)) > TELEPORT_THRESHOLD:
+                p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=c)
+            self._object_poses[body] = pose
+        for gone in set(self._object_poses) - objects:
+            del self._object_poses[gone]
+
     # ---- commands and sensors ---------------------------------------------------------------
     def set_velocity(self, v: float, w: float) -> VelocityCommandReport:
         """Body velocity target (m/s, rad/s); limits clip it and the report says how."""
@@ -245,26 +274,29 @@ class Rig:
         return self.base.T_world_base()
 
     # ---- contacts ---------------------------------------------------------------------------
-    def _static_contacts(self, bodies) -> dict[int, tuple]:
-        """Non-floor contacts between the robot and `bodies`: body id -> first contact point."""
-        hits = {}
+    def _static_contacts(self, bodies) -> tuple[dict[int, tuple], set[int]]:
+        """Non-floor contacts with `bodies`: (touching body -> first contact point, bodies near).
+
+        Near = within Bullet's contact margin; a collision event ends only once the robot has
+        left that margin, so a robot grinding along a wall is one event, not many."""
+        touching, near = {}, set()
         for c in p.getContactPoints(bodyA=self.base.body_id, physicsClientId=self.client):
             other = c[2]
-            if other not in bodies or other in hits:
+            if other not in bodies:
                 continue
-            if c[8] > 0.0:       # within the contact margin but not touching
-                continue
-            on_floor = c[6][2] < self.config.floor_contact_height and abs(c[7][2]) > 0.9
-            if not on_floor:
-                hits[other] = c
-        return hits
+            if c[6][2] < self.config.floor_contact_height and abs(c[7][2]) > 0.9:
+                continue             # standing on the floor
+            near.add(other)
+            if c[8] <= 0.0 and other not in touching:
+                touching[other] = c
+        return touching, near
 
     def _update_collisions(self) -> None:
-        now = set(self._static_contacts(self.static_body_ids))
-        new = now - self._in_contact
+        touching, near = self._static_contacts(self.static_body_ids)
+        new = set(touching) - self._in_contact
         self.stats.collision_events += len(new)
         self.stats.colliding_bodies |= new
-        self._in_contact = now
+        self._in_contact = set(touching) | (self._in_contact & near)
 
     @property
     def collision_events(self) -> int:

@@ -86,3 +86,15 @@ def test_unknown_preset_lists_the_valid_names():
     with pytest.raises(SimError, match="default"):
         rig_preset("turbo")
     assert rig_preset("d435i_640x480").camera.width == 640
+
+
+def test_resting_objects_sleep_but_a_teleported_object_still_falls(world):
+    from tests.robot.fixture_world import add_box
+    box = add_box(world.client, (1.0, 0.0, 0.05), (0.05, 0.05, 0.05), mass=0.2)
+    world.object_body_ids = frozenset([box])
+    rig = Rig(world, NO_CAMERA)
+    rig.step(3.0)                                   # long enough for Bullet to deactivate it
+    p.resetBasePositionAndOrientation(box, [1.0, 0.5, 0.5], [0, 0, 0, 1], physicsClientId=world.client)
+    rig.step(1.0)
+    z = p.getBasePositionAndOrientation(box, physicsClientId=world.client)[0][2]
+    assert z == pytest.approx(0.05, abs=0.005)
