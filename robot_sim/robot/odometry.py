@@ -66,8 +66,8 @@ class ScanMatcherConfig:
     min_correspondences: int = 40
     convergence_translation: float = 1e-4
     convergence_rotation: float = 1e-4
-    keyframe_translation: float = 0.2
-    keyframe_rotation_deg: float = 10.0
+    keyframe_translation: float = 0.3
+    keyframe_rotation_deg: float = 15.0
     covariance_inflation: float = 20.0  # Hessian covariance ignores correlated errors
     min_residual_std: float = 0.01
 

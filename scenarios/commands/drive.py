@@ -81,6 +81,7 @@ def _drive(apt, rig_cfg, args) -> dict:
     prev_est = est_pose()[:2]
     replans = 0
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     sim0 = rig.sim_time
     while driven_est < args.distance:
         start = router.nearest_free(est_pose()[:2])
@@ -112,6 +113,7 @@ def _drive(apt, rig_cfg, args) -> dict:
                     snaps_taken += 1
     rig.set_velocity(0.0, 0.0)
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     sim = rig.sim_time - sim0
 
     T_true = rig.true_pose()
@@ -131,6 +133,8 @@ def _drive(apt, rig_cfg, args) -> dict:
         "realtime_factor": round(sim / wall, 2),
         "camera_hz": round(rig.stats.camera_frames / rig.sim_time, 2) if rig.sim_time > 0 else 0.0,
         "collisions": rig.collision_events,
+        # CPU seconds of this process: on a shared machine wall time also counts other users.
+        "cpu_time_s": round(cpu, 2),
         "wheel_odom_error_m": round(wheel_err, 4),
         "wheel_heading_error_deg": round(wheel_heading_err, 3),
         "camera_resolution": (f"{rig_cfg.camera.width}x{rig_cfg.camera.height}"
