@@ -5,7 +5,7 @@ Depth model (on top of the exact rendered z-depth):
 - no depth outside [min_range, max_range] and where nothing was hit;
 - no depth at depth discontinuities ("flying pixels" get filtered on the real sensor);
 - no depth in the stereo occlusion band left of foreground objects (background the right imager
-  cannot see, baseline `stereo_baseline`);
+  cannot see, baseline `stereo_baseline`) and in the invalid band along the left image border;
 - sparse random dropouts; 1 mm quantisation (the z16 format).
 Colour gets mild Gaussian sensor noise.
 Invalid depth is NaN. K is derived from the projection matrix actually used for rendering, with
@@ -159,6 +159,7 @@ class D435iCamera:
         u_right = self._columns - np.float32(self.K[0, 0] * cfg.stereo_baseline) / zf
         right_min = np.minimum.accumulate(u_right[:, :0:-1], axis=1)[:, ::-1]   # min over columns > u
         invalid[:, :-1] |= right_min < u_right[:, :-1] - 0.5
+        invalid |= u_right < -0.5          # left border the right imager does not see
         if cfg.dropout_probability > 0:
             invalid |= self.rng.random(z.shape, dtype=np.float32) < cfg.dropout_probability
         noisy = zf + self.rng.standard_normal(z.shape, dtype=np.float32) * (np.float32(cfg.depth_noise_k) * zf * zf)

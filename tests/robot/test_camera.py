@@ -62,7 +62,7 @@ def test_depth_noise_follows_k_z_squared(empty_client, distance):
     assert np.nanmax(np.abs(clean - distance)) < 2e-3     # the clean render is exact z-depth
     noisy = np.concatenate([cam.apply_sensor_model(rgb, clean)[1].ravel() for _ in range(3)])
     valid = noisy[np.isfinite(noisy)]
-    assert len(valid) > 0.95 * noisy.size
+    assert len(valid) > 0.9 * noisy.size
     expected = cfg.depth_noise_k * distance ** 2
     assert np.std(valid) == pytest.approx(expected, rel=0.08)
     assert abs(np.mean(valid) - distance) < 3 * expected / np.sqrt(len(valid)) + cfg.depth_quantum
@@ -74,6 +74,15 @@ def test_depth_at_2m_has_the_configured_relative_rms(empty_client):
     depth = cam.apply_sensor_model(rgb, clean)[1]
     rms = np.sqrt(np.nanmean((depth - 2.0) ** 2))
     assert rms / 2.0 == pytest.approx(cfg.depth_noise_k * 2.0, rel=0.1)
+
+
+def test_left_border_band_the_right_imager_cannot_see_is_missing(empty_client):
+    cfg = D435iConfig(width=160, height=120, dropout_probability=0.0)
+    cam, rgb, clean = _wall_frame(empty_client, 1.0, cfg)
+    depth = cam.apply_sensor_model(rgb, clean)[1]
+    band = cam.K[0, 0] * cfg.stereo_baseline / 1.0
+    assert np.all(np.isnan(depth[:, :int(band) - 1]))
+    assert np.isfinite(depth[:, int(band) + 2:]).mean() > 0.99
 
 
 def test_depth_beyond_range_is_missing(empty_client):
