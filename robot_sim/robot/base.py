@@ -158,11 +158,15 @@ def urdf_text(cfg: DiffDriveConfig) -> str:
 
 @dataclass
 class VelocityCommandReport:
-    """What happened to one (v, w) request: the limits never clip silently."""
+    """What happened to one (v, w) request: the limits never clip silently.
+
+    `applied` is the clipped target; the acceleration limits then ramp the motors towards it,
+    taking `ramp_time_s` from the velocity commanded when the request arrived."""
     requested: tuple[float, float]
     applied: tuple[float, float]
     clipped: bool
     reasons: tuple[str, ...] = field(default=())
+    ramp_time_s: float = 0.0
 
 
 def clip_velocity(cfg: DiffDriveConfig, v: float, w: float) -> VelocityCommandReport:
@@ -243,6 +247,8 @@ class DiffDriveBase:
     def set_target(self, v: float, w: float) -> VelocityCommandReport:
         report = clip_velocity(self.cfg, v, w)
         self._target = report.applied
+        report.ramp_time_s = max(abs(report.applied[0] - self._current[0]) / self.cfg.max_linear_acceleration,
+                                 abs(report.applied[1] - self._current[1]) / self.cfg.max_angular_acceleration)
         return report
 
     def apply_limits(self, dt: float) -> None:

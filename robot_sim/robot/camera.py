@@ -64,12 +64,6 @@ class D435iConfig:
         return math.degrees(2 * math.atan(math.tan(math.radians(self.horizontal_fov_deg) / 2) / aspect))
 
 
-D435I_PRESETS = {
-    "d435i_424x240": D435iConfig,
-    "d435i_640x480": lambda: D435iConfig(width=640, height=480),
-}
-
-
 @dataclass
 class CameraFrame:
     """One RGB-D frame. Depth is z-depth along the optical axis, metres, NaN = invalid.

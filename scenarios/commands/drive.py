@@ -5,6 +5,7 @@ import argparse
 import math
 import os
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -53,7 +54,6 @@ def run(args) -> dict:
         overrides["camera_enabled"] = False
     rig_cfg = rig_preset(args.preset, **overrides)
     if args.camera_hz is not None:
-        from dataclasses import replace
         rig_cfg = replace(rig_cfg, camera=replace(rig_cfg.camera, rate_hz=args.camera_hz))
     apt = _build_world(args.seed, args.template)
     try:

@@ -16,6 +16,7 @@ def test_commands_beyond_limits_are_clipped_and_reported(world):
     rig = Rig(world, NO_CAMERA)
     report = rig.set_velocity(2.0, 0.0)
     assert report.clipped and report.applied == (cfg.max_linear_velocity, 0.0)
+    assert report.ramp_time_s == pytest.approx(cfg.max_linear_velocity / cfg.max_linear_acceleration)
     assert report.requested == (2.0, 0.0) and "max_linear_velocity" in report.reasons[0]
     report = rig.set_velocity(0.0, -5.0)
     assert report.clipped and report.applied[1] == -cfg.max_angular_velocity
