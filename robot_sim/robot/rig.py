@@ -274,6 +274,10 @@ class Rig:
         return self.base.T_world_base()
 
     # ---- contacts ---------------------------------------------------------------------------
+    def _on_floor(self, contact) -> bool:
+        """Wheels and casters standing on the ground: low contact point, vertical normal."""
+        return contact[6][2] < self.config.floor_contact_height and abs(contact[7][2]) > 0.9
+
     def _static_contacts(self, bodies) -> tuple[dict[int, tuple], set[int]]:
         """Non-floor contacts with `bodies`: (touching body -> first contact point, bodies near).
 
@@ -284,8 +288,8 @@ class Rig:
             other = c[2]
             if other not in bodies:
                 continue
-            if c[6][2] < self.config.floor_contact_height and abs(c[7][2]) > 0.9:
-                continue             # standing on the floor
+            if self._on_floor(c):
+                continue
             near.add(other)
             if c[8] <= 0.0 and other not in touching:
                 touching[other] = c
@@ -307,8 +311,7 @@ class Rig:
         bodies = self.static_body_ids | self.object_body_ids
         for other in sorted(bodies):
             for c in p.getClosestPoints(self.base.body_id, other, 0.0, physicsClientId=self.client):
-                on_floor = c[6][2] < self.config.floor_contact_height and abs(c[7][2]) > 0.9
-                if not on_floor:
+                if not self._on_floor(c):
                     name = p.getBodyInfo(other, physicsClientId=self.client)[1].decode()
                     p.removeBody(self.base.body_id, physicsClientId=self.client)
                     raise SimError(f"robot spawn pose (x={pose[0]:.3f}, y={pose[1]:.3f}, yaw={pose[2]:.3f}) "
