@@ -196,6 +196,10 @@ class LidarOdometryConfig:
     initial_bias_std: float = 0.005          # rad/s
     empty_scan_inflation: tuple[float, float, float] = (0.01 ** 2, 0.01 ** 2, math.radians(0.5) ** 2)
     gate_chi2: float = 25.0                  # Mahalanobis gate on the registration innovation
+    # Error of the local map itself (it was built from estimated poses). Registrations against
+    # the same map are not independent, so the filter alone would shrink its covariance far
+    # below the true error; this term is added to the published covariance.
+    map_error_std: tuple[float, float, float] = (0.012, 0.012, math.radians(0.25))
     matcher: ScanMatcherConfig = field(default_factory=ScanMatcherConfig)
 
 
@@ -235,7 +239,8 @@ class LidarOdometry:
 
     @property
     def covariance(self) -> np.ndarray:
-        return self.ekf.P[:3, :3].copy()
+        """(x, y, yaw) covariance of the pose: filter covariance plus the map's own error."""
+        return self.ekf.P[:3, :3] + np.diag(np.square(self.cfg.map_error_std))
 
     @property
     def gyro_bias(self) -> float:

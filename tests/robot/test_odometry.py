@@ -64,13 +64,15 @@ def test_empty_scan_skips_the_update_inflates_covariance_and_is_counted():
 
 def test_rig_survives_scans_without_returns(world_without_walls):
     rig = Rig(world_without_walls, RigConfig(camera_enabled=False))
+    start_cov = rig.estimated_pose().covariance
     rig.set_velocity(0.3, 0.2)
     rig.step(1.0)
     stats = rig.odometry_stats
     assert stats.empty_scans == stats.scans >= 10
     est = rig.estimated_pose()
     assert np.all(np.isfinite(est.T_odom_base)) and np.all(np.isfinite(est.covariance))
-    assert est.covariance[0, 0] > 1e-4        # uncertainty grows without LiDAR corrections
+    # Uncertainty grows without LiDAR corrections (empty-scan inflation + wheel/gyro noise).
+    assert est.covariance[0, 0] - start_cov[0, 0] > 9 * rig.config.odometry.empty_scan_inflation[0]
 
 
 def test_pose_is_published_at_the_odometry_rate_with_covariance(world):
@@ -112,3 +114,7 @@ def test_lidar_odometry_beats_dead_reckoning_on_a_short_drive(world):
     assert lidar_err < wheel_err and lidar_heading < wheel_heading
     assert lidar_err / distance < 0.01
     assert rig.odometry_stats.updates > 0.9 * rig.odometry_stats.scans
+    cov = rig.estimated_pose().covariance
+    assert lidar_err < 3.0 * np.sqrt(cov[0, 0] + cov[1, 1])      # the covariance is not overconfident
+    assert np.sqrt(cov[0, 0] + cov[1, 1]) < 0.1
+    assert abs(rig.odometry.gyro_bias - rig.gyro.bias) < 0.5 * abs(rig.gyro.bias) + 5e-4
