@@ -8,7 +8,7 @@ robot is given at start-up (T_world_odom), so T_world_base_est = T_world_odom @ 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import pybullet as p
@@ -67,6 +67,10 @@ RIG_PRESETS = {
 def rig_preset(name: str, **overrides) -> RigConfig:
     if name not in RIG_PRESETS:
         raise SimError(f"unknown rig preset {name!r}; valid: {sorted(RIG_PRESETS)}")
+    known = {f.name for f in fields(RigConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise SimError(f"unknown RigConfig field(s) {unknown}; valid: {sorted(known)}")
     return replace(RIG_PRESETS[name](), **overrides)
 
 
@@ -95,14 +99,21 @@ class RigStats:
 class Rig:
     """Robot + sensors + odometry inside an apartment (or any pybullet client).
 
-    `world` is an Apartment-like object (client, static_body_ids, object_body_ids, spawn_pose) or
-    a bare pybullet client id, whose bodies present now all count as static.
+    `world` is an Apartment-like object (client, static_body_ids, object_body_ids, spawn_pose,
+    time_step) or a bare pybullet client id, whose bodies present now all count as static.
+
+    step(dt) advances the clock; set_velocity(v, w) -> VelocityCommandReport; latest_camera_frame(),
+    latest_scan(); estimated_pose() (T_odom_base + covariance), estimated_T_world_base(),
+    wheel_odometry_pose() (dead reckoning); true_pose() (evaluation only); collision_events,
+    touching_static_bodies(); stats / odometry_stats; close().
     """
 
     def __init__(self, world, config: RigConfig | None = None,
                  spawn_pose: tuple[float, float, float] | None = None):
         self.config = cfg = config or RigConfig()
         self._world = world
+        if not isinstance(world, int) and not hasattr(world, "client"):
+            raise SimError(f"Rig needs an apartment (with .client) or a pybullet client id, got {type(world).__name__}")
         if isinstance(world, int):
             self.client = world
             self.static_body_ids = frozenset(p.getBodyUniqueId(i, physicsClientId=world)
@@ -301,6 +312,10 @@ class Rig:
         self.stats.collision_events += len(new)
         self.stats.colliding_bodies |= new
         self._in_contact = set(touching) | (self._in_contact & near)
+
+    def touching_static_bodies(self) -> set[int]:
+        """Static bodies (walls, furniture; not the floor) the robot touches right now."""
+        return set(self._static_contacts(self.static_body_ids)[0])
 
     @property
     def collision_events(self) -> int:

@@ -79,14 +79,18 @@ def test_spawning_inside_furniture_names_the_pose(world):
 def test_driving_into_a_wall_counts_one_collision_event(world):
     rig = Rig(world, NO_CAMERA, spawn_pose=(3.2, 0.0, 0.0))   # wall face at x = 4.0
     rig.set_velocity(0.4, 0.0)
+    assert not rig.touching_static_bodies()
     rig.step(3.0)
     assert rig.collision_events == 1
+    assert len(rig.touching_static_bodies()) == 1
 
 
 def test_unknown_preset_lists_the_valid_names():
     with pytest.raises(SimError, match="default"):
         rig_preset("turbo")
     assert rig_preset("d435i_640x480").camera.width == 640
+    with pytest.raises(SimError, match="camera_rate"):
+        rig_preset("default", camera_rate=3)
 
 
 def test_resting_objects_sleep_but_a_teleported_object_still_falls(world):
