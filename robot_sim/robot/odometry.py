@@ -1,9 +1,10 @@
 """Wheel dead reckoning and LiDAR-inertial-wheel odometry (scan-to-local-map ICP in an EKF).
 
-The LiDAR odometry follows FAST-LIO2's loosely analogous structure in 2-D: every scan is
-registered against a voxel-downsampled map of earlier scans around the robot (first observation
-of a voxel wins, so old, well-anchored points are not overwritten by later drifted ones), and the
-registration result corrects a filter that is propagated by wheel distance and gyro rate. The
+The LiDAR odometry is a planar, loosely coupled cousin of FAST-LIO2: every scan is registered
+(point-to-line ICP, Huber kernel, scipy KD-tree) against a voxel-downsampled map of earlier scans
+around the robot (first observation of a voxel wins, so old, well-anchored points are not
+overwritten by later drifted ones), and the registration result corrects an EKF that is
+propagated by wheel distance and gyro rate. The
 filter also estimates the gyro bias. The registration covariance comes from the point-to-line
 Hessian, so geometrically degenerate scans (a long corridor) leave the wheels in charge along
 the unconstrained direction.
