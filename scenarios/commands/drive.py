@@ -1,4 +1,9 @@
-"""`falh-sim drive`: drive a collision-free route and score the odometry against the truth."""
+"""`falh-sim drive`: drive a collision-free route and score the odometry against the truth.
+
+The route (A* over the apartment's ground-truth free-space grid) is test-harness scaffolding, not
+a reported pipeline; the follower steers from the LiDAR-odometry estimate, and the simulator's
+truth is read only to score the odometry and measure the distance driven.
+"""
 from __future__ import annotations
 
 import argparse
@@ -11,6 +16,7 @@ import numpy as np
 
 from robot_sim.robot import frames
 from robot_sim.robot.rig import RIG_PRESETS, Rig, rig_preset
+from robot_sim.world import TEMPLATES, ApartmentConfig, build_apartment
 from scenarios.commands._args import non_negative_int, positive_float
 from scenarios.drive_route import GridRouter, PurePursuit, PursuitConfig, RouteConfig
 from scenarios.errors import ScenarioError
@@ -27,7 +33,8 @@ SNAPSHOTS = 4
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=non_negative_int, default=0, help="apartment and sensor seed")
     p.add_argument("--distance", type=positive_float, default=20.0, help="metres to drive")
-    p.add_argument("--template", default=None, help="apartment template (default: the world's default)")
+    p.add_argument("--template", default=None, choices=sorted(TEMPLATES),
+                   help="apartment template (default: the world's default)")
     p.add_argument("--preset", default="default", choices=sorted(RIG_PRESETS), help="rig preset")
     p.add_argument("--no-camera", action="store_true", help="switch the D435i off")
     p.add_argument("--camera-hz", type=positive_float, default=None, help="D435i frame rate")
@@ -37,7 +44,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _build_world(seed: int, template: str | None):
-    from robot_sim.world import ApartmentConfig, build_apartment
     cfg = ApartmentConfig(seed=seed) if template is None else ApartmentConfig(seed=seed, template=template)
     return build_apartment(cfg, client_id=None)
 
