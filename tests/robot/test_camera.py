@@ -18,7 +18,7 @@ def _sphere(client, centre, radius=0.015):
     return p.createMultiBody(0, -1, vis, basePosition=centre, physicsClientId=client)
 
 
-@pytest.mark.parametrize("width,height", [(424, 240), (160, 120)])
+@pytest.mark.parametrize("width,height", [(424, 240), (640, 480), (160, 120)])
 def test_K_projects_points_where_the_renderer_draws_them(empty_client, width, height):
     cfg = D435iConfig(width=width, height=height, segmentation=True)
     cam = D435iCamera(empty_client, cfg, np.random.default_rng(0))
@@ -85,9 +85,10 @@ def test_left_border_band_the_right_imager_cannot_see_is_missing(empty_client):
     assert np.isfinite(depth[:, int(band) + 2:]).mean() > 0.99
 
 
-def test_depth_beyond_range_is_missing(empty_client):
+@pytest.mark.parametrize("distance", [11.0, 0.15])
+def test_depth_outside_the_range_is_missing(empty_client, distance):
     cfg = D435iConfig(width=64, height=48)
-    cam, rgb, clean = _wall_frame(empty_client, 11.0, cfg)
+    cam, rgb, clean = _wall_frame(empty_client, distance, cfg)
     assert np.all(np.isfinite(clean))
     assert np.all(np.isnan(cam.apply_sensor_model(rgb, clean)[1]))
 
