@@ -36,7 +36,7 @@ class D435iConfig:
     far_clip: float = 12.0
     min_range: float = 0.2
     max_range: float = 10.0
-    depth_noise_k: float = 0.005        # sigma_z = k z^2 [m]; 0.02 m at 2 m
+    depth_noise_k: float = 0.01         # sigma_z = k z^2 [m]: 0.04 m = 2 % RMS at 2 m (issue 3)
     edge_threshold: float = 0.04        # relative depth jump to a neighbour that voids a pixel
     stereo_baseline: float = 0.050      # m, D435 left-right imager baseline
     dropout_probability: float = 0.003

@@ -182,7 +182,10 @@ class Apartment:
     def _build_static(self, rng: np.random.Generator) -> None:
         c = self.client
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        self._static.add(p.createMultiBody(0, plane, -1, [0, 0, 0], physicsClientId=c))
+        ground = p.createMultiBody(0, plane, -1, [0, 0, 0], physicsClientId=c)
+        # TinyRenderer draws collision-only planes anyway: hide it (speckles through floors, +25 % render time).
+        p.changeVisualShape(ground, -1, rgbaColor=[1, 1, 1, 0], physicsClientId=c)
+        self._static.add(ground)
         wall_colours = rng.permutation(len(WALL_PALETTE))
         for i, room in enumerate(self.rooms):
             o = room.outer
@@ -271,6 +274,8 @@ class Apartment:
             pos = [cx - centre_offset[0], cy - centre_offset[1], support.z - (lo[2] - probe[2]) + 0.002]
             p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
             p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+            # A sleeping body that is teleported stays asleep (hovering) unless woken.
+            p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=c)
             return fp
         return None
 
@@ -419,6 +424,7 @@ class Apartment:
             self._placed[object_id] = pl
         p.resetBasePositionAndOrientation(pl.body, old_pos, old_orn, physicsClientId=self.client)
         p.resetBaseVelocity(pl.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        p.changeDynamics(pl.body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=self.client)
         self._placed[object_id] = pl
         self._settle()
         self._refresh_all()
