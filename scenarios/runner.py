@@ -1,0 +1,428 @@
+"""The closed-loop episode: explore, then for each query coarse-to-fine search in the paper's order.
+
+Per query: coarse localization over the memory -> candidates in equation (4) order -> drive to a
+reachable pose that sees each candidate's cell -> short look-around sweep with fine search ->
+accepted mask lifted to a 3D goal -> approach and stop. The memory thread keeps ingesting
+keyframes during exploration and all navigation, and the visit plan is refreshed after every
+candidate. The robot knows only its estimated pose and its own sensors; ground truth (registry,
+true pose, free-space grid) is read by the scoring code alone.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from falh.config import preset as falh_preset
+from falh.fine_search import FineSearch
+from falh.frames import RGBDFrame
+from falh.geometry import Pose2D as FalhPose2D
+from falh.localize import CoarseLocalizer, Query
+from falh.memory import Memory
+from falh.memory_thread import MemoryThread
+from falh.perception import TEXT_ENCODERS, PerceptionPipeline
+from navigation.candidate_goal import candidate_goal
+from navigation.errors import NavigationError
+from navigation.exploration import EXPLORERS, ExplorationSession
+from navigation.types import Pose2D
+from robot_sim.errors import SimError
+from robot_sim.robot.rig import Rig, rig_preset
+from robot_sim.world import ApartmentConfig, build_apartment
+from scenarios.errors import ScenarioError
+from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets
+from scenarios.reference_images import render_reference
+from scenarios.session import KeyframePolicy, RobotSession
+from scenarios.spec import EventSpec, QuerySpec, Scenario
+
+
+@dataclass(frozen=True)
+class RunnerConfig:
+    control_period_s: float = 0.05  # 20 Hz control, as the follower was tuned
+    # Deterministic: the memory thread processes every keyframe in order inside submit(), so the
+    # same scenario gives the same per-query results on any machine load and worker count.
+    deterministic: bool = True
+    keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
+    explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
+    look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
+    approach_distance_m: float = 0.75  # stop this far from the goal, well inside the 1.5 m success radius
+    log_period_s: float = 0.5  # Rerun stream rate (sim time)
+    max_candidates_visited: int = 8
+
+
+@dataclass
+class EpisodeResult:
+    records: list[dict]
+    exploration: dict
+    wall_s: float
+
+
+class _Logger:
+    """Thin facade over scenarios.viz.rerun_log that is a no-op without a recording."""
+
+    def __init__(self, rrd: str | Path | None, name: str):
+        self.rec = None
+        if rrd is not None:
+            from scenarios.viz import rerun_log
+
+            self.rl = rerun_log
+            self.rec = rerun_log.open_recording(rrd, recording_id=name)
+            self.rec.send_blueprint(rerun_log.blueprint())
+        self._next = 0.0
+
+    def __bool__(self) -> bool:
+        return self.rec is not None
+
+    def due(self, t: float, period: float) -> bool:
+        if self.rec is None or t < self._next:
+            return False
+        self._next = t + period
+        return True
+
+    def close(self) -> None:
+        if self.rec is not None:
+            self.rl.close_recording(self.rec)
+
+
+class EpisodeRunner:
+    def __init__(self, scenario: Scenario, config: RunnerConfig | None = None, rrd: str | Path | None = None,
+                 progress: Callable[[str], None] | None = None, episode_id: str | None = None):
+        self.scenario = scenario
+        self.config = config or RunnerConfig()
+        self.rrd = rrd
+        self.progress = progress or (lambda message: None)
+        self.episode_id = episode_id or scenario.name
+
+    # ---- set-up -----------------------------------------------------------------------------
+    def _check_events(self, apt) -> None:
+        for i, e in enumerate(self.scenario.events):
+            if e.action in ("move", "remove") and e.object not in apt.registry:
+                known = ", ".join(sorted(o.id for o in apt.registry)[:12])
+                raise ScenarioError(f"{self.scenario.source}: events[{i}].object: no object {e.object!r} in apartment "
+                                    f"seed {self.scenario.world.seed} ({self.scenario.world.template}); objects: {known}, ...")
+            if e.to_support is not None:
+                try:
+                    apt.layout.support(e.to_support)
+                except SimError as exc:
+                    raise ScenarioError(f"{self.scenario.source}: events[{i}].to_support: {exc}") from None
+        for i, q in enumerate(self.scenario.queries):
+            if q.target.object is not None and q.target.object not in apt.registry:
+                raise ScenarioError(f"{self.scenario.source}: queries[{i}].target.object: no object {q.target.object!r} "
+                                    f"in apartment seed {self.scenario.world.seed}")
+
+    def run(self) -> EpisodeResult:
+        s = self.scenario
+        wall0 = time.perf_counter()
+        apt_cfg = ApartmentConfig(seed=s.world.seed, template=s.world.template, n_objects=s.world.n_objects)
+        with build_apartment(apt_cfg) as apt:
+            self._check_events(apt)
+            rig = Rig(apt, rig_preset(s.robot_preset, seed=s.world.seed))
+            log = _Logger(self.rrd, self.episode_id)
+            try:
+                return self._run(apt, rig, log, wall0)
+            finally:
+                rig.set_velocity(0.0, 0.0)
+                rig.close()
+                log.close()
+
+    def _run(self, apt, rig, log: _Logger, wall0: float) -> EpisodeResult:
+        cfg = falh_preset(self.scenario.falh_preset)
+        pipeline = PerceptionPipeline.from_config(cfg.perception)
+        text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
+        memory = Memory(cfg.memory, cfg.perception.feature_dim)
+        fine = FineSearch.from_config(cfg, pipeline)
+        session = RobotSession(rig, control_period_s=self.config.control_period_s, keyframes=self.config.keyframes)
+        self.apt, self.session, self.fine, self.cfg, self.memory = apt, session, fine, cfg, memory
+        self.moved: set[str] = set()  # objects moved / added after exploration
+        self.removed: set[str] = set()
+        self.log = log
+        if log:
+            log.rl.log_apartment(log.rec, apt)
+            log.rl.log_objects(log.rec, apt.registry)
+        with MemoryThread.from_pipeline(memory, pipeline, synchronous=self.config.deterministic) as thread:
+            self.thread = thread
+            self.localizer = CoarseLocalizer(thread, pipeline.image_encoder, text_encoder, cfg.localizer)
+            session.on_keyframe = lambda frame: thread.submit(_rgbd(frame))
+            session.on_tick = self._on_tick
+            exploration = self._explore()
+            self._fire(self.scenario.events_at("after_exploration"), "after exploration")
+            records = []
+            for index, spec in enumerate(self.scenario.queries):
+                self._fire(self.scenario.events_at("before_query", index), f"before query {index}")
+                records.append(self._query(index, spec))
+                self.progress(f"{self.episode_id} query {index + 1}/{len(self.scenario.queries)}: "
+                              f"{'success' if records[-1]['success'] else 'failure'}")
+        return EpisodeResult(records, exploration, time.perf_counter() - wall0)
+
+    # ---- phases ------------------------------------------------------------------------------
+    def _explore(self) -> dict:
+        spec = self.scenario.explore
+        t0 = self.session.sim_time
+        if spec.mode == "none":
+            return {"mode": "none", "sim_time_s": 0.0}
+        nav = self.session.nav
+        if spec.mode == "waypoints":
+            explorer = EXPLORERS["waypoints"]([Pose2D(x, y) for x, y in spec.waypoints])
+            use_yaw = False
+        else:
+            explorer, use_yaw = EXPLORERS[self.config.explorer](), self.config.explorer == "camera"
+        exploration = ExplorationSession(nav, explorer, use_goal_yaw=use_yaw)
+        while self.session.sim_time - t0 < spec.time_limit_s:
+            pose = self.session.sense()
+            cmd = exploration.step(pose, self.session.sim_time)
+            if exploration.status != "exploring":
+                break
+            self.session.tick(cmd.v, cmd.w)
+        self.session.stop()
+        self.thread.flush()
+        stats = self.thread.stats()
+        result = {"mode": spec.mode, "status": exploration.status, "reason": exploration.reason,
+                  "sim_time_s": round(self.session.sim_time - t0, 2), "memory_entries": len(self.thread.snapshot()),
+                  "frames_ingested": stats.processed}
+        self.progress(f"{self.episode_id}: explored for {result['sim_time_s']:.0f} s, {result['memory_entries']} memory cells")
+        self._event_text(f"exploration {exploration.status}: {exploration.reason}")
+        return result
+
+    def _fire(self, events: list[EventSpec], when: str) -> None:
+        for e in events:
+            self.session.stop()
+            if e.action == "move":
+                if e.object in self.removed:
+                    raise ScenarioError(f"{self.scenario.source}: event moves {e.object!r}, which an earlier event removed")
+                r = self.apt.move_object(e.object, to_support=e.to_support, seed=e.seed)
+                self.moved.add(e.object)
+                text = f"{when}: moved {e.object} {r.from_support} -> {r.to_support}"
+            elif e.action == "remove":
+                self.apt.remove_object(e.object)
+                self.removed.add(e.object)
+                text = f"{when}: removed {e.object}"
+            else:
+                rec = self.apt.add_object(e.category, variant=e.variant, support=e.support, seed=e.seed)
+                self.moved.add(rec.id)
+                text = f"{when}: added {rec.id} on {rec.support}"
+            self._event_text(text)
+            if self.log:
+                self.log.rl.log_objects(self.log.rec, self.apt.registry)
+
+    def _event_text(self, text: str, level: str = "INFO") -> None:
+        if self.log:
+            self.log.rl.set_time(self.log.rec, self.session.sim_time)
+            self.log.rl.log_event(self.log.rec, text, level)
+
+    # ---- one query ---------------------------------------------------------------------------
+    def _targets(self, spec: QuerySpec) -> list:
+        reg = self.apt.registry
+        if spec.target.object is not None:
+            return [reg.get(spec.target.object)] if spec.target.object in reg else []
+        return reg.by_category(spec.target.category)
+
+    def _truth(self, spec: QuerySpec, start_xy) -> QueryTruth:
+        targets = self._targets(spec)
+        free = self.apt.free_space_grid(0.05, clearance=self.session.nav.config.occupancy.robot_radius_m)
+        shortest = geodesic_to_targets(free.free, free.origin_xy, free.resolution, start_xy,
+                                       [t.aabb for t in targets], self.scenario.tolerances.robot_to_target_m)
+        return QueryTruth([t.aabb for t in targets], start_xy, shortest, any(t.id in self.moved for t in targets))
+
+    def _query(self, index: int, spec: QuerySpec) -> dict:
+        session = self.session
+        t0 = session.sim_time
+        deadline = t0 + spec.time_limit_s
+        start_true = tuple(float(v) for v in session.rig.true_pose()[:2, 3])
+        measures = MeasureSet.default(self.scenario.tolerances.goal_to_target_m, self.scenario.tolerances.robot_to_target_m)
+        truth = self._truth(spec, start_true)
+        measures.reset(truth)
+        session.on_true_pose = measures.update
+        self._during = [e for e in self.scenario.events_at("during_query", index)]
+        self._query_t0 = t0
+        query = Query(text=spec.text) if spec.text is not None else Query(
+            image=render_reference(spec.image.category, spec.image.variant, spec.image.seed))
+        encoded = self.localizer.encode(query)
+        label = spec.text if spec.text is not None else f"image of a {spec.image.variant or ''} {spec.image.category}".replace("  ", " ")
+        self._event_text(f"query {index}: {label}")
+        outcome = QueryOutcome()
+        visited: set = set()
+        visits = 0
+        reason = "no memory entries"
+        while session.sim_time < deadline and visits < self.config.max_candidates_visited:
+            self.thread.flush()
+            pose = session.sense()
+            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited)
+            self._log_plan(encoded, plan)
+            if not plan.candidates:
+                reason = "no candidate left" if visited else "no memory entries"
+                break
+            cand = plan.candidates[0]
+            visited.add(cand.key)
+            visits += 1
+            goal = self._reachable_view(cand, pose)
+            if goal is None:
+                reason = "no reachable pose sees the candidate"
+                continue
+            status, why = session.drive_to(goal, deadline)
+            if status != "reached":
+                reason = f"candidate {visits}: navigation {status} ({why})"
+                if status == "timeout":
+                    break
+                continue
+            found = self._look_around(encoded, deadline)
+            if found is None:
+                reason = f"candidate {visits}: fine search rejected every view"
+                continue
+            outcome.goal_xyz = tuple(float(v) for v in found.goal.aabb_center)
+            self._log_goal(found, label)
+            self._approach(found.goal.aabb_center, deadline)
+            reason = "goal reached"
+            break
+        else:
+            if session.sim_time >= deadline:
+                reason = "time limit"
+            elif visits >= self.config.max_candidates_visited:
+                reason = f"gave up after {visits} candidates"
+        session.stop()
+        session.on_true_pose = None
+        final_true = session.rig.true_pose()[:2, 3]
+        outcome.final_xy = (float(final_true[0]), float(final_true[1]))
+        outcome.stopped = True
+        outcome.time_s = session.sim_time - t0
+        outcome.candidates_visited = visits
+        outcome.memory_bytes = self.memory.nbytes
+        outcome.perception_fps = self.thread.stats().ingest_hz
+        outcome.reason = reason
+        # Score against where the target is now (a during-query event may have moved it).
+        end_truth = self._truth(spec, start_true)
+        truth.target_aabbs = end_truth.target_aabbs
+        truth.relocated = end_truth.relocated or truth.relocated
+        scores = measures.finish(outcome)
+        if not truth.target_aabbs:
+            reason = "target no longer exists (removed)"
+        record = {"episode": self.episode_id, "query_index": index, "query": label, "kind": spec.kind,
+                  "target": spec.target.object or spec.target.category, "relocated": truth.relocated,
+                  **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
+                  "reason": reason}
+        if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):
+            record["shortest_path_m"] = None
+        self._event_text(f"query {index} {'SUCCESS' if record['success'] else 'FAILURE'}: {reason}",
+                         "INFO" if record["success"] else "WARN")
+        if self.log:
+            for key in ("success", "spl", "candidates_visited", "time_s"):
+                self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
+        return record
+
+    def _reachable_view(self, cand, robot: Pose2D) -> Pose2D | None:
+        grid = self.session.nav.map.cost_grid()
+        try:
+            goal = candidate_goal(grid, Pose2D(cand.pose.x, cand.pose.y, cand.pose.yaw), robot)
+        except NavigationError:
+            return None
+        return goal.pose
+
+    def _look_around(self, encoded, deadline: float):
+        """Fine search at the candidate: straight ahead, then a little left and right."""
+        base_yaw = self.session.pose().yaw
+        best = None
+        for offset in self.config.look_around_deg:
+            if offset != 0.0 and not self.session.turn_to(base_yaw + math.radians(offset), deadline):
+                break
+            frame = self.session.wait_for_fresh_frame(deadline)
+            if frame is None:
+                break
+            result = self.fine.search(_rgbd(frame), encoded)
+            if self.log:
+                self.log.rl.set_time(self.log.rec, self.session.sim_time)
+                masks = result.mask[None] if result.mask is not None else None
+                self.log.rl.log_camera(self.log.rec, frame.K, frame.T_world_cam_est, frame.rgb, frame.depth, masks)
+            if result.accepted and (best is None or result.score > best.score):
+                best = result
+                break  # the paper accepts the first view that passes tau
+        return best
+
+    def _approach(self, goal_xyz, deadline: float) -> None:
+        """Drive to a pose approach_distance from the goal, facing it; stay put if that fails."""
+        pose = self.session.pose()
+        gx, gy = float(goal_xyz[0]), float(goal_xyz[1])
+        d = math.hypot(gx - pose.x, gy - pose.y)
+        if d <= self.config.approach_distance_m + 0.15:
+            self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
+            return
+        grid = self.session.nav.map.cost_grid()
+        try:
+            goal = candidate_goal(grid, Pose2D(pose.x, pose.y, math.atan2(gy - pose.y, gx - pose.x)), pose, look_at_xy=(gx, gy))
+        except NavigationError:
+            return
+        ux, uy = (pose.x - gx) / d, (pose.y - gy) / d
+        target = Pose2D(gx + ux * self.config.approach_distance_m, gy + uy * self.config.approach_distance_m,
+                        math.atan2(-uy, -ux))
+        for candidate in (target, goal.pose):
+            if candidate is None:
+                continue
+            try:
+                status, _ = self.session.drive_to(candidate, deadline)
+            except NavigationError:
+                continue
+            if status == "reached":
+                return
+
+    # ---- per-tick hooks ---------------------------------------------------------------------
+    def _on_tick(self, session: RobotSession) -> None:
+        if getattr(self, "_during", None):
+            now = session.sim_time - self._query_t0
+            due = [e for e in self._during if now >= e.after_s]
+            if due:
+                self._during = [e for e in self._during if e not in due]
+                self._fire(due, f"{now:.1f} s into the query")
+        if self.log.due(session.sim_time, self.config.log_period_s):
+            self._log_state(session)
+
+    def _log_state(self, session: RobotSession) -> None:
+        rl, rec = self.log.rl, self.log.rec
+        rl.set_time(rec, session.sim_time)
+        rl.log_pose(rec, rl.ROBOT_TRUE, session.rig.true_pose())
+        rl.log_pose(rec, rl.ROBOT_EST, session.rig.estimated_T_world_base())
+        rl.log_trajectory(rec, rl.TRAJ_TRUE, np.array(session.trajectory_true), (0, 120, 255))
+        rl.log_trajectory(rec, rl.TRAJ_EST, np.array(session.trajectory_est), (255, 140, 0))
+        scan = session.rig.latest_scan()
+        if scan is not None:
+            T = session.rig.estimated_T_world_base() @ scan.T_base_lidar
+            ok = np.isfinite(scan.ranges)
+            pts = np.column_stack([scan.ranges[ok] * np.cos(scan.angles[ok]), scan.ranges[ok] * np.sin(scan.angles[ok]),
+                                   np.zeros(ok.sum()), np.ones(ok.sum())]) @ T.T
+            rl.log_scan(rec, pts[:, :2], float(T[2, 3]))
+        frame = session.latest_frame
+        if frame is not None:
+            rl.log_camera(rec, frame.K, frame.T_world_cam_est, frame.rgb, frame.depth)
+        grid = session.nav.map.cost_grid()
+        from navigation.grid import OCCUPIED
+
+        iy, ix = np.nonzero(grid.state == OCCUPIED)
+        rl.log_occupancy_points(rec, grid.cell_to_world(iy, ix))
+        rl.log_plan(rec, session.nav.path if len(session.nav.path) else None)
+        rl.log_scalar(rec, "memory_cells", len(self.thread.snapshot()))
+
+    def _log_plan(self, encoded, plan) -> None:
+        if not self.log:
+            return
+        rl, rec = self.log.rl, self.log.rec
+        rl.set_time(rec, self.session.sim_time)
+        snap = self.thread.snapshot()
+        if len(snap):
+            scores = snap.scores(encoded.vector)
+            size = self.cfg.memory.cell_size_m
+            xy = np.array([[(e.key[0] + 0.5) * size, (e.key[1] + 0.5) * size] for e in snap.entries])
+            finite = np.isfinite(scores)
+            rl.log_memory_cells(rec, xy[finite], size, scores[finite])
+        xy = np.array([[c.pose.x, c.pose.y] for c in plan.candidates]).reshape(-1, 2)
+        rl.log_candidates(rec, xy, np.array([c.score for c in plan.candidates]), list(range(len(plan.candidates))))
+
+    def _log_goal(self, found, label: str) -> None:
+        if self.log:
+            g = found.goal
+            self.log.rl.set_time(self.log.rec, self.session.sim_time)
+            self.log.rl.log_goal(self.log.rec, g.points, g.aabb_min, g.aabb_max, f"{label} ({g.score:.2f})")
+
+
+def _rgbd(frame) -> RGBDFrame:
+    """robot_sim camera frame -> FALH frame, with the ESTIMATED camera pose (never the true one)."""
+    return RGBDFrame(rgb=frame.rgb, depth=frame.depth, K=frame.K, T_world_cam=frame.T_world_cam_est, stamp=frame.stamp)
