@@ -19,6 +19,8 @@ HELP = "run a benchmark (memory, ...) and report its figures"
 class Bench:
     help: str
     run: Callable[[argparse.Namespace], dict]
+    # options only this bench reads (prefix them with the bench name to keep them apart)
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
 
 
 def _memory(args: argparse.Namespace) -> dict:
@@ -30,8 +32,22 @@ def _memory(args: argparse.Namespace) -> dict:
     return result
 
 
+def _planner(args: argparse.Namespace) -> dict:
+    from scenarios.planner_bench import run_planner_bench
+
+    return run_planner_bench(args)
+
+
+def _planner_arguments(parser: argparse.ArgumentParser) -> None:
+    from scenarios.planner_bench import add_planner_arguments
+
+    add_planner_arguments(parser)
+
+
 BENCHES: dict[str, Bench] = {
     "memory": Bench("FALH grid memory: MB per 20 m^2, query / visit-order latency, thread ingest rate", _memory),
+    "planner": Bench("OMPL planning on seeded apartments: plan ms p50/p95, success on reachable pairs, length "
+                     "vs grid shortest path, unreachable pairs", _planner, _planner_arguments),
 }
 
 
@@ -41,6 +57,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic data")
     parser.add_argument("--preset", default="default", help="FALH config preset (memory bench)")
+    for bench in BENCHES.values():
+        if bench.add_arguments is not None:
+            bench.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> dict:
