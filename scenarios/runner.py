@@ -178,7 +178,7 @@ class EpisodeRunner:
             self.session.tick(cmd.v, cmd.w)
         self.session.stop()
         self.thread.flush()
-        stats = self.thread.stats()
+        stats = self.thread.stats
         result = {"mode": spec.mode, "status": exploration.status, "reason": exploration.reason,
                   "sim_time_s": round(self.session.sim_time - t0, 2), "memory_entries": len(self.thread.snapshot()),
                   "frames_ingested": stats.processed}
@@ -289,7 +289,7 @@ class EpisodeRunner:
         outcome.time_s = session.sim_time - t0
         outcome.candidates_visited = visits
         outcome.memory_bytes = self.memory.nbytes
-        outcome.perception_fps = self.thread.stats().ingest_hz
+        outcome.perception_fps = self.thread.stats.ingest_hz
         outcome.reason = reason
         # Score against where the target is now (a during-query event may have moved it).
         end_truth = self._truth(spec, start_true)
