@@ -9,18 +9,16 @@ import argparse
 import math
 import os
 import time
-from dataclasses import replace
 
 import numpy as np
 
 from navigation.exploration import EXPLORERS, ExplorationSession
-from navigation.navigator import Navigator, NavigatorConfig
-from navigation.occupancy import OccupancyConfig, render_map_rgb
+from navigation.occupancy import render_map_rgb
 from navigation.types import Pose2D
 from scenarios.commands._args import non_negative_int, positive_float
 from scenarios.errors import ScenarioError
-from scenarios.nav_adapter import (cost_grid_from_free_space, depth_points_world, nav_scan, observed_fraction,
-                                   reachable_truth_mask)
+from scenarios.nav_adapter import cost_grid_from_free_space, observed_fraction, reachable_truth_mask
+from scenarios.session import RobotSession, navigator_config_for
 
 NAME = "explore"
 HELP = "explore an apartment from scratch (frontiers + OMPL navigation) and report coverage"
@@ -61,48 +59,28 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
-    base = rig_cfg.base
-    occ_cfg = OccupancyConfig(
-        robot_radius_m=base.base_radius,
-        low_obstacle_z_max_m=base.camera_xyz[2] + 0.1,   # the mast carries the camera
-        clear_on_no_return=False,                         # a NaN ray here is a dropout, not open space
-        max_ray_range_m=min(8.0, rig_cfg.lidar.max_range))
-    nav_cfg = NavigatorConfig(occupancy=occ_cfg)
-    nav_cfg = replace(nav_cfg, follower=replace(nav_cfg.follower, v_max=min(0.5, base.max_linear_velocity),
-                                                w_max=min(1.5, base.max_angular_velocity)))
-    start = Pose2D.from_matrix(rig.estimated_T_world_base(), "estimated pose")
-    nav = Navigator(nav_cfg, start_xy=start.xy)
+    session = RobotSession(rig, navigator_config_for(rig_cfg), control_period_s=CONTROL_PERIOD_S,
+                           use_depth_obstacles=not args.no_camera)
+    nav = session.nav
     if waypoints:
         explorer, use_yaw = EXPLORERS["waypoints"](waypoints), True
     else:
         explorer, use_yaw = EXPLORERS[args.explorer](), args.explorer == "camera"
-    session = ExplorationSession(nav, explorer, use_goal_yaw=use_yaw)
-    last_scan = last_frame = None
-    trace_est, trace_true = [], []
+    exploration = ExplorationSession(nav, explorer, use_goal_yaw=use_yaw)
     wall0 = time.perf_counter()
-    t0 = rig.sim_time
-    status = "exploring"
-    while rig.sim_time - t0 < args.max_sim_s:
-        pose = Pose2D.from_matrix(rig.estimated_T_world_base(), "estimated pose")
-        scan = rig.latest_scan()
-        if scan is not None and scan is not last_scan:
-            nav.observe_scan(nav_scan(scan, rig_cfg.lidar.max_range), pose)
-            last_scan = scan
-        frame = rig.latest_camera_frame()
-        if frame is not None and frame is not last_frame:
-            nav.observe_depth(depth_points_world(frame))
-            last_frame = frame
-        cmd = session.step(pose, rig.sim_time)
-        if session.status != "exploring":
-            status = session.status
+    t0 = session.sim_time
+    while session.sim_time - t0 < args.max_sim_s:
+        pose = session.sense()
+        cmd = exploration.step(pose, session.sim_time)
+        if exploration.status != "exploring":
             break
-        rig.set_velocity(cmd.v, cmd.w)
-        rig.step(CONTROL_PERIOD_S)
-        trace_est.append(pose.xy)
-        trace_true.append(rig.true_pose()[:2, 3].copy())
-    rig.set_velocity(0.0, 0.0)
-    sim_s = rig.sim_time - t0
+        session.tick(cmd.v, cmd.w)
+    session.stop()
+    status = exploration.status
+    sim_s = session.sim_time - t0
     wall_s = time.perf_counter() - wall0
+    trace_est, trace_true = session.trajectory_est, session.trajectory_true
+    occ_cfg = nav.config.occupancy
 
     # ---- scoring against ground truth (never fed back) ----------------------------------
     truth = cost_grid_from_free_space(apt.free_space_grid(resolution=0.05), occ_cfg.inflation_radius_m)
@@ -119,7 +97,7 @@ def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
         "template": apt.config.template,
         "area_m2": round(apt.area_m2, 1),
         "status": status if status != "exploring" else "time_limit",
-        "reason": session.reason,
+        "reason": exploration.reason,
         "coverage": round(coverage, 4),
         "coverage_definition": "share of ground-truth cells reachable by the robot centre from the spawn "
                                "(inflation %.3f m) that the robot's map holds as free" % occ_cfg.inflation_radius_m,
@@ -133,10 +111,10 @@ def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
         "replans": nav.stats.replans,
         "plan_ms_p50": round(float(np.median(nav.stats.plan_ms)), 2) if nav.stats.plan_ms else None,
         "plan_ms_p95": round(float(np.percentile(nav.stats.plan_ms, 95)), 2) if nav.stats.plan_ms else None,
-        "goals": session.stats.goals,
+        "goals": exploration.stats.goals,
         "skipped_goals": [{"goal": [round(g.x, 3), round(g.y, 3), round(g.yaw, 3)], "reason": why}
-                          for g, why in session.stats.skipped],
-        "failed_goals": session.stats.failed_goals,
+                          for g, why in exploration.stats.skipped],
+        "failed_goals": exploration.stats.failed_goals,
         "escapes": nav.stats.escapes,
         "recoveries": nav.stats.recoveries,
         "final_pose_error_m": round(math.hypot(T_true[0, 3] - est.x, T_true[1, 3] - est.y), 3),
