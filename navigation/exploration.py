@@ -215,6 +215,7 @@ class CameraCoverageExplorer:
         dist = geodesic_distance(grid, start)
         view_cfg = CandidateGoalConfig(max_radius_m=self.camera.view_search_radius_m,
                                        min_view_distance_m=self.camera.min_view_distance_m)
+        exhausted = self._exhausted_targets()
         best = None
         for k in np.flatnonzero(sizes >= self.camera.min_unseen_cells):
             if k == 0:
@@ -225,13 +226,16 @@ class CameraCoverageExplorer:
             # the near side, so a large patch shrinks view by view instead of being aimed at its
             # (possibly hidden, or outside an L-shaped patch) centre again
             # (cells right around the robot are in the camera's blind zone: skip those)
+            # (and targets viewed max_attempts times without success are passed over: the next
+            # nearest cell of the patch is tried instead)
             d_robot = np.linalg.norm(cells_xy - pose.xy, axis=1)
-            d_robot = np.where(d_robot >= self.camera.min_view_distance_m, d_robot, np.inf)
-            if not np.isfinite(d_robot).any():
+            usable = d_robot >= self.camera.min_view_distance_m
+            if exhausted is not None and len(exhausted):
+                usable &= np.min(np.linalg.norm(cells_xy[:, None] - exhausted[None], axis=2), axis=1) \
+                    >= self.camera.same_patch_m
+            if not usable.any():
                 continue
-            target = cells_xy[np.argmin(d_robot)]
-            if sum(np.hypot(*(c - target)) < self.camera.same_patch_m for c in self._attempted) >= self.camera.max_attempts:
-                continue
+            target = cells_xy[np.argmin(np.where(usable, d_robot, np.inf))]
             # ideal viewpoint: view_distance short of the target, coming from the robot's side
             away = pose.xy - target
             norm = float(np.hypot(*away))
@@ -256,6 +260,14 @@ class CameraCoverageExplorer:
         self._target_cells = cells
         self._attempted.append(target)
         return goal
+
+    def _exhausted_targets(self) -> np.ndarray:
+        """Targets looked at max_attempts times (within same_patch_m) that stayed unseen."""
+        if not self._attempted:
+            return np.empty((0, 2))
+        pts = np.array(self._attempted)
+        counts = (np.linalg.norm(pts[:, None] - pts[None], axis=2) < self.camera.same_patch_m).sum(axis=1)
+        return pts[counts >= self.camera.max_attempts]
 
     def goal_spent(self, grid: CostGrid, goal_xy, camera_seen: np.ndarray | None = None) -> bool:
         if self._target_cells is None:

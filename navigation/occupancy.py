@@ -37,6 +37,10 @@ class OccupancyConfig:
     low_obstacle_z_max_m: float = 1.0    # the robot's height
     floor_z_max_m: float = 0.02          # depth points below are floor: clears the low layer
     low_obstacle_min_points: int = 2     # depth points per cell and frame to count as a hit
+    # Stereo depth error grows ~ range^2; seen from a camera 1 m up, floor points at 3 m scatter
+    # several cm in height. The obstacle threshold therefore rises with range.
+    low_obstacle_z_per_m: float = 0.02
+    low_occupied_above: float = 1.0      # the low layer needs two hits (two frames) to mark a cell
     depth_max_range_m: float = 3.5
 
     def __post_init__(self) -> None:
@@ -177,9 +181,11 @@ class OccupancyMap:
         cfg = self.config
         pts = depth.points_world
         planar = np.linalg.norm(pts[:, :2] - depth.camera_xyz[:2], axis=1)
-        pts = pts[planar <= cfg.depth_max_range_m]
+        near = planar <= cfg.depth_max_range_m
+        pts, planar = pts[near], planar[near]
         z = pts[:, 2]
-        obstacle = pts[(z >= cfg.low_obstacle_z_min_m) & (z <= cfg.low_obstacle_z_max_m), :2]
+        z_min = cfg.low_obstacle_z_min_m + cfg.low_obstacle_z_per_m * planar
+        obstacle = pts[(z >= z_min) & (z <= cfg.low_obstacle_z_max_m), :2]
         floor = pts[z <= cfg.floor_z_max_m, :2]
         self.ensure_contains(np.vstack([obstacle, floor, depth.camera_xyz[None, :2]]))
         # per-cell vote: depth noise scatters single floor points above z_min, so a cell is hit
@@ -200,7 +206,7 @@ class OccupancyMap:
     def state(self) -> np.ndarray:
         """UNKNOWN / FREE / OCCUPIED per cell (int8)."""
         cfg = self.config
-        occ = (self.lidar > cfg.occupied_above) | (self.low > cfg.occupied_above)
+        occ = (self.lidar > cfg.occupied_above) | (self.low > cfg.low_occupied_above)
         free = (self.lidar < cfg.free_below) | (self.low < cfg.free_below)
         out = np.full(self.shape, UNKNOWN, dtype=np.int8)
         out[free] = FREE

@@ -57,7 +57,11 @@ def test_depth_points_mark_low_obstacles_that_lidar_misses_and_floor_clears_them
     leg = np.array([[2.0, 2.0, z] for z in np.linspace(0.05, 0.4, 8)])  # a chair leg
     high = np.array([[2.5, 1.0, 1.8]])                                   # above the robot: ignored
     floor = np.array([[1.5, 2.0, 0.0]])
-    omap.integrate_depth(DepthPoints(np.vstack([leg, high, floor]), camera_xyz=(1.0, 2.0, 0.8)))
+    frame = DepthPoints(np.vstack([leg, high, floor]), camera_xyz=(1.0, 2.0, 0.8))
+    omap.integrate_depth(frame)
+    grid = omap.cost_grid()
+    assert grid.state[grid.world_to_cell(np.array([2.0, 2.0]))] == FREE   # one frame is not enough
+    omap.integrate_depth(frame)
     for _ in range(3):  # the LiDAR plane passes over the chair and keeps clearing its layer
         omap.integrate_scan(scan, pose)
     grid = omap.cost_grid()
