@@ -113,6 +113,7 @@ class FrontierExplorer:
     config: ExplorationConfig = field(default_factory=ExplorationConfig)
     failed: list[np.ndarray] = field(default_factory=list)
     done_reason: str = "no reachable frontier left"
+    look_around_before_done: bool = True
 
     def next_goal(self, grid: CostGrid, robot_pose, camera_seen: np.ndarray | None = None) -> Pose2D | None:
         """None when no reachable frontier is left: exploration is complete."""
@@ -148,6 +149,7 @@ class WaypointExplorer:
     waypoints: list[Pose2D]
     index: int = 0
     done_reason: str = "all scripted waypoints handled"
+    look_around_before_done: bool = False
 
     def __post_init__(self) -> None:
         self.waypoints = [as_pose(p, f"waypoints[{i}]") for i, p in enumerate(self.waypoints)]
@@ -194,6 +196,7 @@ class CameraCoverageExplorer:
     _target_cells: np.ndarray | None = None
     _attempted: list[np.ndarray] = field(default_factory=list)
     done_reason: str = "no reachable frontier and no camera-unseen free patch left"
+    look_around_before_done: bool = True
 
     def __post_init__(self) -> None:
         self._frontiers = FrontierExplorer(self.config, self.failed)
@@ -306,7 +309,7 @@ class ExplorationSession:
     """
 
     def __init__(self, navigator, explorer=None, reselect_period_s: float = 1.0,
-                 max_consecutive_failures: int = 6, use_goal_yaw: bool = False) -> None:
+                 max_consecutive_failures: int = 6, use_goal_yaw: bool = False, max_lookarounds: int = 2) -> None:
         from navigation.navigator import NavCommand
 
         self._NavCommand = NavCommand
@@ -315,6 +318,10 @@ class ExplorationSession:
         self.reselect_period_s = reselect_period_s
         self.max_consecutive_failures = max_consecutive_failures
         self.use_goal_yaw = use_goal_yaw    # turn to face the target at each goal (camera coverage)
+        self.max_lookarounds = max_lookarounds
+        self.lookaround_w = 0.8             # rad/s
+        self._lookarounds = 0
+        self._look_until = -math.inf
         self.stats = ExplorationStats()
         self.status = "exploring"
         self.reason = ""
@@ -351,10 +358,20 @@ class ExplorationSession:
             if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen):
                 self.stats.early_switches += 1
                 self._goal = None
+        if t < self._look_until:
+            return self._NavCommand(0.0, self.lookaround_w, "exploring", "looking around")
         while self._goal is None:
             grid = nav.map.cost_grid()
             goal = self.explorer.next_goal(grid, pose, nav.map.camera_seen)
             if goal is None:
+                if (self.explorer.look_around_before_done and self._lookarounds < self.max_lookarounds
+                        and frontier_mask(grid).any()):
+                    # unknown space is left but cannot be reached on this map (a doorway may look
+                    # narrower than it is): turn once on the spot to look again before giving up
+                    self._lookarounds += 1
+                    self._look_until = t + 2 * math.pi / self.lookaround_w
+                    nav.cancel()
+                    return self._NavCommand(0.0, self.lookaround_w, "exploring", "looking around")
                 nav.cancel()
                 self.status, self.reason = "done", self.explorer.done_reason
                 return self._NavCommand(0.0, 0.0, self.status, self.reason)

@@ -37,11 +37,14 @@ class OccupancyConfig:
     low_obstacle_z_max_m: float = 1.0    # the robot's height
     floor_z_max_m: float = 0.02          # depth points below are floor: clears the low layer
     low_obstacle_min_points: int = 2     # depth points per cell and frame to count as a hit
-    # Stereo depth error grows ~ range^2; seen from a camera 1 m up, floor points at 3 m scatter
-    # several cm in height. The obstacle threshold therefore rises with range.
-    low_obstacle_z_per_m: float = 0.02
+    # Stereo depth noise sigma_z = k z^2 moves a floor point along its ray; its height error is
+    # about k * d * h at planar range d from a camera h above the floor (2.9 cm at 2.5 m from
+    # 1.15 m). Obstacle points must stand this many sigmas above low_obstacle_z_min_m.
+    depth_noise_k: float = 0.01
+    depth_noise_sigmas: float = 4.0
     low_occupied_above: float = 1.0      # the low layer needs two hits (two frames) to mark a cell
-    depth_max_range_m: float = 3.5
+    depth_max_range_m: float = 3.5       # floor (clearing) and camera_seen up to this range...
+    depth_obstacle_range_m: float = 2.5  # ...obstacles only this close: stereo noise grows ~ range^2
 
     def __post_init__(self) -> None:
         if not self.resolution > 0:
@@ -184,8 +187,9 @@ class OccupancyMap:
         near = planar <= cfg.depth_max_range_m
         pts, planar = pts[near], planar[near]
         z = pts[:, 2]
-        z_min = cfg.low_obstacle_z_min_m + cfg.low_obstacle_z_per_m * planar
-        obstacle = pts[(z >= z_min) & (z <= cfg.low_obstacle_z_max_m), :2]
+        cam_height = max(float(depth.camera_xyz[2]), 0.0)
+        z_min = cfg.low_obstacle_z_min_m + cfg.depth_noise_sigmas * cfg.depth_noise_k * planar * cam_height
+        obstacle = pts[(z >= z_min) & (z <= cfg.low_obstacle_z_max_m) & (planar <= cfg.depth_obstacle_range_m), :2]
         floor = pts[z <= cfg.floor_z_max_m, :2]
         self.ensure_contains(np.vstack([obstacle, floor, depth.camera_xyz[None, :2]]))
         # per-cell vote: depth noise scatters single floor points above z_min, so a cell is hit

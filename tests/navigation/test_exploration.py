@@ -104,3 +104,21 @@ def test_waypoint_session_visits_mapped_waypoints_and_skips_unmapped_ones_with_a
     (skipped, why), = session.stats.skipped
     assert skipped.xy.tolist() == [4.5, 1.5] and ("unmapped" in why or "outside the map" in why)
     assert robot.pose.distance_to(Pose2D(1.0, 2.2)) < 0.15
+
+
+def test_unreachable_unknown_space_gets_a_look_around_before_exploration_ends():
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)  # 0.6 m gap
+    start = Pose2D(1.0, 1.5, 0.0)
+    nav = Navigator(start_xy=start.xy)
+    session = ExplorationSession(nav, FrontierExplorer(), max_lookarounds=1)
+    robot = Unicycle(start)
+    t, turned = 0.0, 0.0
+    while t < 60.0 and session.status == "exploring":
+        nav.observe_scan(world.scan(robot.pose), robot.pose)
+        cmd = session.step(robot.pose, t)
+        turned += abs(cmd.w) * 0.1 if cmd.reason == "looking around" else 0.0
+        robot.step(cmd.v, cmd.w, 0.1)
+        t += 0.1
+    assert session.status == "done" and session.reason == "no reachable frontier left"
+    assert turned >= 2 * np.pi - 0.1          # one full turn on the spot before giving up
+    assert frontier_mask(nav.map.cost_grid()).any()   # the room behind the narrow gap stays unknown
