@@ -83,7 +83,9 @@ def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
     occ_cfg = nav.config.occupancy
 
     # ---- scoring against ground truth (never fed back) ----------------------------------
-    truth = cost_grid_from_free_space(apt.free_space_grid(resolution=0.05), occ_cfg.inflation_radius_m)
+    # "truly reachable": where the robot's body fits (its radius, no planning margin; the grid's
+    # clearance is conservative by one cell already)
+    truth = cost_grid_from_free_space(apt.free_space_grid(resolution=0.05), occ_cfg.robot_radius_m)
     reachable = reachable_truth_mask(truth, apt.spawn_pose[:2])
     grid = nav.map.cost_grid()
     coverage = observed_fraction(truth, reachable, grid)
@@ -100,7 +102,7 @@ def _explore(apt, rig, rig_cfg, args, waypoints: list[Pose2D] | None) -> dict:
         "reason": exploration.reason,
         "coverage": round(coverage, 4),
         "coverage_definition": "share of ground-truth cells reachable by the robot centre from the spawn "
-                               "(inflation %.3f m) that the robot's map holds as free" % occ_cfg.inflation_radius_m,
+                               "(clearance >= robot radius %.3f m) that the robot's map holds as free" % occ_cfg.robot_radius_m,
         "camera_coverage": round(camera_coverage, 4),
         "explorer": "waypoints" if waypoints else args.explorer,
         "sim_time_s": round(sim_s, 2),
