@@ -1,4 +1,4 @@
-"""Write the built-in evaluation suites `scenarios/suites/{static,dynamic}/*.yaml`.
+"""Write the built-in evaluation suites `scenarios/{static,dynamic}/*.yaml`.
 
 Each file is one apartment (episode) with 10 queries chosen by seed from the objects really in it:
 plain names, synonyms, colour-qualified names (targeting that one object), descriptions
@@ -17,7 +17,7 @@ import yaml
 
 from robot_sim.world import ApartmentConfig, assets, build_apartment
 
-SUITES = Path(__file__).resolve().parents[1] / "scenarios" / "suites"
+SUITES = Path(__file__).resolve().parents[1] / "scenarios"
 STATIC = [(101, "two_room"), (102, "studio"), (103, "corridor"), (104, "two_room"), (105, "studio")]
 DYNAMIC = [(201, "two_room"), (202, "studio"), (203, "corridor"), (204, "two_room"), (205, "studio")]
 QUERIES_PER_EPISODE = 10

@@ -1,53 +1,40 @@
-"""`falh-sim demo`: the README's main job.
+"""`falh-sim demo`: the README's main job, a default dynamic scenario end to end.
 
-Until the closed-loop runner lands (issue 7) this builds the default dynamic-scenario apartment,
-relocates objects as the dynamic suite does and records the world before and after to Rerun.
+Builds the apartment, explores it with the memory thread running, relocates objects, answers
+text and reference-image queries coarse-to-fine, prints a summary table and writes
+falh-demo.rrd (open it with `falh-sim replay falh-demo.rrd`).
 """
 from __future__ import annotations
 
 import argparse
-import time
+from pathlib import Path
 
-import numpy as np
-
-
-from robot_sim.world import ApartmentConfig, build_apartment
-from robot_sim.world.topdown import render_topdown
-from scenarios.commands._args import non_negative_int
-from scenarios.viz import rerun_log
+from scenarios.commands._progress import reporter
+from scenarios.evaluate import evaluate, markdown_table
 
 NAME = "demo"
-HELP = "run the default scenario and write falh-demo.rrd"
+HELP = "run the default dynamic scenario end to end and write falh-demo.rrd"
+DEMO_SCENARIO = Path(__file__).resolve().parents[1] / "demo.yaml"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seed", type=non_negative_int, default=3)
-    p.add_argument("--template", default="two_room")
-    p.add_argument("--relocate", type=non_negative_int, default=5)
+    p.add_argument("--scenario", default=str(DEMO_SCENARIO), help="scenario file (default: the built-in demo)")
     p.add_argument("--rrd", default="falh-demo.rrd", help="recording to write")
+    p.add_argument("--out", default="falh-results/demo", help="folder for queries.jsonl and summaries")
     p.add_argument("--json", action="store_true")
 
 
 def run(args: argparse.Namespace) -> dict:
-    t0 = time.perf_counter()
-    rec = rerun_log.open_recording(args.rrd)
-    try:
-        with build_apartment(ApartmentConfig(seed=args.seed, template=args.template)) as apt:
-            rec.set_time("step", sequence=0)
-            rerun_log.log_apartment(rec, apt)
-            rerun_log.log_objects(rec, apt.registry)
-            rerun_log.log_image(rec, rerun_log.TOPDOWN, np.asarray(render_topdown(apt)))
-            rerun_log.log_event(rec, f"built apartment seed {args.seed} ({args.template}) with {len(apt.registry)} objects")
-            moves = apt.relocate_random(args.relocate, seed=args.seed)
-            rec.set_time("step", sequence=1)
-            for m in moves:
-                rerun_log.log_event(rec, f"moved {m.id}: {m.from_support} -> {m.to_support}")
-            rerun_log.log_objects(rec, apt.registry)
-            rerun_log.log_image(rec, rerun_log.TOPDOWN, np.asarray(render_topdown(apt)))
-            objects = len(apt.registry)
-    finally:
-        rerun_log.close_recording(rec)
-    return {"rrd": args.rrd, "objects": objects, "relocations": len(moves), "wall_s": round(time.perf_counter() - t0, 2)}
+    progress = reporter(args)
+    progress(f"demo: {args.scenario} -> {args.rrd}")
+    result = evaluate([Path(args.scenario)], Path(args.out), progress=progress, single_rrd=Path(args.rrd))
+    if not args.json:
+        print(markdown_table(result.summary, result.records))
+        print(f"recording: {args.rrd}  (falh-sim replay {args.rrd})")
+    summary = dict(result.summary)
+    summary["rrd"] = args.rrd
+    return summary
 
 
-
+def format_human(result: dict) -> str:
+    return f"success rate {result['success_rate']} over {result['queries']} queries in {result['wall_s']} s"

@@ -1,0 +1,32 @@
+"""`falh-sim run FILE.yaml`: one scenario end to end; per-query JSONL plus a summary."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from scenarios.commands._progress import reporter
+from scenarios.evaluate import evaluate, markdown_table
+
+NAME = "run"
+HELP = "run one scenario file end to end (closed loop) and score it"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("file", help="scenario YAML (see docs/scenarios.md)")
+    p.add_argument("--rrd", help="write a Rerun recording of the episode here")
+    p.add_argument("--out", default="falh-results", help="folder for queries.jsonl, summary.json, summary.md")
+    p.add_argument("--json", action="store_true")
+
+
+def run(args: argparse.Namespace) -> dict:
+    path = Path(args.file)
+    rrd_dir = None
+    result = evaluate([path], Path(args.out), workers=1, rrd_dir=rrd_dir, progress=reporter(args),
+                      single_rrd=Path(args.rrd) if args.rrd else None)
+    if not args.json:
+        print(markdown_table(result.summary, result.records))
+    return result.summary
+
+
+def format_human(result: dict) -> str:
+    return f"success rate {result['success_rate']}, SPL {result['spl']} over {result['queries']} queries ({result['wall_s']} s)"
