@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 from falh.errors import FalhError
+from falh.models.config import ModelsConfig
 
 
 def _check(condition: bool, name: str, message: str) -> None:
@@ -48,6 +49,8 @@ class PerceptionConfig:
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
     # while keeping every plausible object.
     max_masks_per_frame: int = 32
+    # Settings of the learned backends (weights, checkpoints); see falh/models/config.py.
+    models: ModelsConfig = field(default_factory=ModelsConfig)
 
     def __post_init__(self) -> None:
         _check(self.feature_dim > 0, "perception.feature_dim", "must be > 0")
@@ -142,8 +145,15 @@ class FalhConfig:
     fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
 
 
+# The offline embedded models (falh/models, docs/models.md): MiniLM text, EfficientNet-Lite0 +
+# trained head image encoder, RGB-D geometric masks, encoder-scored detection.
+EMBEDDED_PERCEPTION = PerceptionConfig(
+    box_proposer="rgbd-islands", box_segmenter="depth-box-refine", full_segmenter="rgbd-colour-geometric",
+    image_encoder="effnet-lite0-minilm", text_encoder="minilm-l6", detector="encoder-scored")
+
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
+    "embedded": FalhConfig(perception=EMBEDDED_PERCEPTION),
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.

@@ -19,7 +19,7 @@ from robot_sim.errors import SimError
 from scenarios.errors import ScenarioError
 
 # Module names under scenarios.commands, in the order `--help` lists them.
-COMMAND_MODULES = ["world", "demo"]
+COMMAND_MODULES = ["world", "demo", "train_encoder"]
 
 USER_ERRORS = (SimError, FalhError, NavigationError, ScenarioError, FileNotFoundError)
 

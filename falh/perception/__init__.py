@@ -25,3 +25,6 @@ __all__ = [
     "BoxGuidedSegmenter", "BoxProposer", "BoxSet", "FullImageSegmenter", "ImageEncoder", "MaskSet",
     "OpenVocabDetector", "TextEncoder", "MergedMasks", "merge_masks", "PerceptionPipeline", "PerceptionResult",
 ]
+
+# Registers the learned and classic backends of issue 5 (imports no heavy library).
+from falh.models import backends as _backends  # noqa: E402,F401

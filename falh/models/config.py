@@ -1,0 +1,50 @@
+"""ModelsConfig: the single source of defaults for the learned backends (weights, input sizes,
+checkpoints). Lives inside PerceptionConfig as `perception.models`, so a YAML scenario switches
+to a real CLIP/SAM/OWL checkpoint by name and path without touching code."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from falh.errors import FalhError
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+DEFAULT_HEAD = WEIGHTS_DIR / "effnet_lite0_minilm_head.npz"
+
+
+@dataclass(frozen=True)
+class ModelsConfig:
+    # The projection head trained by `falh-sim train-encoder` (committed, ~1 MB float16 npz).
+    # Empty = the committed file.
+    image_head_path: str = ""
+    # 96 px: crops are ~30 px on their long side at 424x240, so larger inputs only add cost
+    # (12.9 ms/crop at 128 px vs 6.6 ms at 96 px on 2 cores) for detail the crop does not have.
+    crop_size_px: int = 96
+    # torch intra-op threads; the target machine has 2 cores.
+    torch_threads: int = 2
+    # Encoded texts kept per text encoder (queries repeat; MiniLM costs ~10 ms per text).
+    text_cache_size: int = 4096
+    # Real-model backends: a local directory saved by `save_pretrained`, or a hub name when the
+    # network allows (e.g. "openai/clip-vit-base-patch32", "facebook/sam-vit-base",
+    # "google/owlv2-base-patch16-ensemble"). Empty = not configured (the backend says so).
+    clip_checkpoint: str = ""
+    sam_checkpoint: str = ""
+    owl_checkpoint: str = ""
+    # open_clip: architecture name and a local .pt/.safetensors (or a pretrained tag).
+    open_clip_model: str = ""
+    open_clip_pretrained: str = ""
+    # "cpu" or "cuda"; the real models are meant for a GPU, the defaults run on a CPU.
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        if not 32 <= self.crop_size_px <= 512:
+            raise FalhError(f"perception.models.crop_size_px must be in [32, 512], got {self.crop_size_px}")
+        if self.torch_threads < 1:
+            raise FalhError("perception.models.torch_threads must be >= 1")
+        if self.text_cache_size < 0:
+            raise FalhError("perception.models.text_cache_size must be >= 0")
+        if self.device not in ("cpu", "cuda"):
+            raise FalhError(f"perception.models.device must be 'cpu' or 'cuda', got {self.device!r}")
+
+    def head_path(self) -> Path:
+        return Path(self.image_head_path) if self.image_head_path else DEFAULT_HEAD

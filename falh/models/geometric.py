@@ -1,0 +1,316 @@
+"""Prompt-free, class-agnostic RGB-D segmentation: the default mask sources of equation (1).
+
+No category list and no learned weights: objects are what stands out of the scene's large planes.
+- FrameGeometry: back-projection, world-frame normals, large planes (floor, walls, furniture tops
+  and sides) found as peaks of plane offsets per normal direction, depth discontinuities.
+- GeometricBoxProposer (source i, "box proposals"): boxes of the connected non-plane islands.
+- DepthBoxSegmenter (box-guided refinement): inside each box, the non-plane pixels that are
+  depth-continuous with the box's nearest dominant surface.
+- ColourGeometricSegmenter (source ii, "full image"): colour regions (k-means colour labels) cut
+  by depth edges, over non-plane pixels and over raised horizontal planes, so flat objects lying
+  on a table top (a plate, a book) appear although they barely rise above it.
+Up is taken from the camera pose (T_world_cam), which the robot knows from odometry.
+"""
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from falh.config import PerceptionConfig
+from falh.frames import RGBDFrame
+from falh.perception.crops import box_to_pixels
+from falh.perception.interfaces import BoxSet, MaskSet
+
+# Depth noise of a D435i-class sensor at 1-4 m is ~1 % of range; a jump of 3 % + 2 cm between
+# neighbouring pixels is a surface boundary, not noise.
+DEPTH_EDGE_REL = 0.03
+DEPTH_EDGE_ABS_M = 0.02
+# A "large plane" covers >= 1.2 % of the image (~1200 px at 424x240): floors, walls, table tops.
+# Object faces are smaller at the distances the robot sees them from.
+PLANE_MIN_FRACTION = 0.012
+PLANE_TOL_M = 0.015
+UP_COS = 0.9  # normals within ~25 deg of up are horizontal surfaces
+VERTICAL_SIN = 0.25
+AZIMUTH_BINS = 36
+# Islands larger than this share of the image are structure (a wall seen edge-on, a sofa), not
+# a household object; they are not proposed.
+MAX_OBJECT_FRACTION = 0.2
+MIN_CONTRAST = 2.0  # an image with less std than this is a dead/black frame: no evidence at all
+COLOUR_CLUSTERS = 8
+RAISED_PLANE_M = 0.15
+BORDER_PX = 2
+# Islands filling less than this share of their box are furniture frames joined to the objects
+# they hold (a bookshelf and its cans); proposing them would swallow those objects.
+MIN_ISLAND_FILL = 0.35
+MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
+
+
+@dataclass
+class FrameGeometry:
+    valid: np.ndarray  # (H, W) finite positive depth
+    plane: np.ndarray  # (H, W) pixels on a large plane
+    raised: np.ndarray  # (H, W) pixels on a large horizontal plane above the floor
+    edges: np.ndarray  # (H, W) far side of a depth discontinuity
+    islands: np.ndarray  # (H, W) int32 labels of connected non-plane regions (0 = none)
+    island_stats: np.ndarray  # cv2 stats per label
+    depth: np.ndarray
+
+    @property
+    def empty(self) -> bool:
+        return not self.valid.any()
+
+
+def _depth_edges(depth: np.ndarray) -> np.ndarray:
+    d = np.where(np.isfinite(depth), depth, np.inf)
+    edges = np.zeros(depth.shape, bool)
+    for axis in (0, 1):
+        a = d[:-1, :] if axis == 0 else d[:, :-1]
+        b = d[1:, :] if axis == 0 else d[:, 1:]
+        with np.errstate(invalid="ignore"):
+            thresh = DEPTH_EDGE_REL * np.minimum(a, b) + DEPTH_EDGE_ABS_M
+            far_b = (b - a) > thresh  # b is farther: b is on the far side
+            far_a = (a - b) > thresh
+        if axis == 0:
+            edges[1:, :] |= far_b
+            edges[:-1, :] |= far_a
+        else:
+            edges[:, 1:] |= far_b
+            edges[:, :-1] |= far_a
+    return edges
+
+
+def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
+    h, w = frame.shape
+    K = frame.K
+    us, vs = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    z = np.where(valid, frame.depth, np.nan).astype(np.float32)
+    cam = np.stack([(us - K[0, 2]) / K[0, 0] * z, (vs - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    R = frame.T_world_cam[:3, :3].astype(np.float32)
+    world = cam @ R.T + frame.T_world_cam[:3, 3].astype(np.float32)
+    # Normals from 2-pixel central differences: less noise than 1-pixel ones, still sharp edges.
+    dx = np.zeros_like(world)
+    dy = np.zeros_like(world)
+    dx[:, 2:-2] = world[:, 4:] - world[:, :-4]
+    dy[2:-2, :] = world[4:, :] - world[:-4, :]
+    n = np.cross(dx, dy)
+    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = n / norm
+    # Orient every normal towards the camera.
+    to_cam = frame.T_world_cam[:3, 3].astype(np.float32) - world
+    flip = np.sum(n * to_cam, axis=-1) < 0
+    n[flip] *= -1
+    ok = valid & np.isfinite(n).all(-1) & (norm[..., 0] > 0)
+    n[~ok] = 0.0
+    return world, n, ok
+
+
+def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
+    if len(values) < min_count:
+        return []
+    lo = np.floor(values.min() / bin_m) * bin_m
+    bins = np.floor((values - lo) / bin_m).astype(np.int64)
+    counts = np.bincount(bins)
+    # Sum of 3 neighbouring bins, so a plane straddling a bin border is still one peak.
+    smooth = counts.astype(np.int64).copy()
+    smooth[1:] += counts[:-1]
+    smooth[:-1] += counts[1:]
+    peaks = []
+    for b in np.argsort(-smooth):
+        if smooth[b] < min_count:
+            break
+        if any(abs(b - q) <= 2 for q in peaks):
+            continue
+        peaks.append(int(b))
+        if len(peaks) >= 8:
+            break
+    return [lo + (b + 0.5) * bin_m for b in peaks]
+
+
+def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
+    h, w = frame.shape
+    depth = frame.depth
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(depth) & (depth > 0)
+    if frame.rgb.std() < MIN_CONTRAST:
+        valid = np.zeros_like(valid)
+    plane = np.zeros((h, w), bool)
+    raised = np.zeros((h, w), bool)
+    edges = _depth_edges(depth)
+    if valid.sum() >= min_area:
+        world, n, ok = _world_points_and_normals(frame, valid)
+        min_count = int(PLANE_MIN_FRACTION * h * w)
+        up = ok & (n[..., 2] > UP_COS)
+        heights = world[..., 2]
+        for z0 in _peaks(heights[up], 0.01, min_count):
+            on = up & (np.abs(heights - z0) < PLANE_TOL_M)
+            if on.sum() >= min_count:
+                plane |= on
+                if z0 > RAISED_PLANE_M:
+                    raised |= on
+        vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
+        azimuth = np.arctan2(n[..., 1], n[..., 0])
+        abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
+        counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
+        for b in np.flatnonzero(counts >= min_count):
+            centre = -np.pi + (b + 0.5) * 2 * np.pi / AZIMUTH_BINS
+            normal = np.array([np.cos(centre), np.sin(centre)], np.float32)
+            near = vertical & (np.cos(azimuth - centre) > np.cos(np.radians(12)))
+            offsets = world[..., 0] * normal[0] + world[..., 1] * normal[1]
+            for d0 in _peaks(offsets[near], 0.02, min_count):
+                on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
+                if on.sum() >= min_count:
+                    plane |= on
+    # Plane masks are ragged at their borders (normals blur across edges): close small holes.
+    plane = cv2.morphologyEx(plane.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool) & valid
+    objects = valid & ~plane & ~edges
+    # The 2-pixel image rim has no central-difference normal, so no plane label: leave it out.
+    objects[:BORDER_PX, :] = objects[-BORDER_PX:, :] = False
+    objects[:, :BORDER_PX] = objects[:, -BORDER_PX:] = False
+    objects = cv2.morphologyEx(objects.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
+    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth)
+
+
+class _GeometryCache:
+    """The three default backends analyse the same frame; compute it once per frame object."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._frame: RGBDFrame | None = None
+        self._geometry: FrameGeometry | None = None
+
+    def get(self, frame: RGBDFrame, min_area: int) -> FrameGeometry:
+        with self._lock:
+            if self._frame is frame and self._geometry is not None:
+                return self._geometry
+        geometry = analyse(frame, min_area)
+        with self._lock:
+            self._frame, self._geometry = frame, geometry
+        return geometry
+
+
+GEOMETRY = _GeometryCache()
+
+
+def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -> float:
+    """Compact, not too thin, not cut by the image border: what household objects look like.
+    A prior on shape only; it names no category."""
+    fill = mask_area / max(1, bbox_w * bbox_h)
+    aspect = max(bbox_w, bbox_h) / max(1, min(bbox_w, bbox_h))
+    score = fill * min(1.0, 3.0 / aspect) * min(1.0, mask_area / 400.0) ** 0.25
+    return float(score * (0.6 if touches_border else 1.0))
+
+
+def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
+    h, w = shape
+    boxes, scores = [], []
+    for label in range(1, len(geometry.island_stats)):
+        x, y, bw, bh, area = (int(v) for v in geometry.island_stats[label])
+        if area < min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
+            continue
+        if area < MIN_ISLAND_FILL * bw * bh:
+            continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
+        border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
+        boxes.append([x, y, x + bw, y + bh])
+        scores.append(objectness(area, bw, bh, border))
+    return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
+
+
+class GeometricBoxProposer:
+    def __init__(self, config: PerceptionConfig) -> None:
+        self.min_area = config.min_mask_area_px
+
+    def propose(self, frame: RGBDFrame) -> BoxSet:
+        geometry = GEOMETRY.get(frame, self.min_area)
+        if geometry.empty:
+            return BoxSet.empty()
+        boxes, scores = _island_boxes(geometry, frame.shape, self.min_area)
+        return BoxSet(boxes, scores)
+
+
+class DepthBoxSegmenter:
+    """Box-guided refinement: the object in a box is the non-plane surface nearest the camera
+    that fills the box's centre; pixels joined to it without a depth jump belong to it."""
+
+    def __init__(self, config: PerceptionConfig) -> None:
+        self.min_area = config.min_mask_area_px
+
+    def segment_boxes(self, frame: RGBDFrame, boxes: np.ndarray) -> np.ndarray:
+        geometry = GEOMETRY.get(frame, self.min_area)
+        masks = np.zeros((len(boxes), *frame.shape), bool)
+        if geometry.empty:
+            return masks
+        free = geometry.valid & ~geometry.plane & ~geometry.edges
+        for i, box in enumerate(boxes):
+            x0, y0, x1, y1 = box_to_pixels(box, frame.shape)
+            if x1 - x0 < 2 or y1 - y0 < 2:
+                continue
+            region = free[y0:y1, x0:x1].astype(np.uint8)
+            count, labels, stats, _ = cv2.connectedComponentsWithStats(region, connectivity=4)
+            if count <= 1:
+                continue
+            # The component with most pixels in the box's central half wins; ties -> the larger.
+            cy0, cy1 = (y1 - y0) // 4, max((y1 - y0) * 3 // 4, (y1 - y0) // 4 + 1)
+            cx0, cx1 = (x1 - x0) // 4, max((x1 - x0) * 3 // 4, (x1 - x0) // 4 + 1)
+            centre = np.bincount(labels[cy0:cy1, cx0:cx1].ravel(), minlength=count)[1:]
+            best = 1 + int(np.argmax(centre * 1e6 + stats[1:, cv2.CC_STAT_AREA]))
+            masks[i, y0:y1, x0:x1] = labels == best
+        return masks
+
+
+class ColourGeometricSegmenter:
+    """Full-image source: colour regions split by depth edges, over non-plane pixels and raised
+    horizontal planes (table tops), dropping each raised plane's dominant colour (the top itself)."""
+
+    def __init__(self, config: PerceptionConfig) -> None:
+        self.min_area = config.min_mask_area_px
+        self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1.0)
+
+    def _colour_labels(self, rgb: np.ndarray, where: np.ndarray) -> np.ndarray:
+        rows, cols = np.nonzero(where)
+        lab = cv2.cvtColor(np.ascontiguousarray(rgb[rows, cols][None]), cv2.COLOR_RGB2LAB)[0].astype(np.float32)
+        sample = lab[:: max(1, len(lab) // 4000)]
+        k = min(COLOUR_CLUSTERS, len(sample))
+        cv2.setRNGSeed(0)  # deterministic k-means for the same frame
+        _, _, centres = cv2.kmeans(sample, k, None, self._criteria, 1, cv2.KMEANS_PP_CENTERS)
+        # |x - c|^2 = |x|^2 - 2 x.c + |c|^2; |x|^2 is the same for every centre.
+        nearest = np.argmin(centres @ (-2.0 * lab.T) + (centres ** 2).sum(1)[:, None], axis=0)
+        labels = np.full(rgb.shape[:2], -1, np.int64)
+        labels[rows, cols] = nearest
+        return labels
+
+    def segment(self, frame: RGBDFrame) -> MaskSet:
+        h, w = frame.shape
+        geometry = GEOMETRY.get(frame, self.min_area)
+        empty = MaskSet(np.zeros((0, h, w), bool), np.zeros(0))
+        if geometry.empty:
+            return empty
+        candidates = geometry.valid & ~geometry.edges & (~geometry.plane | geometry.raised)
+        candidates[:BORDER_PX, :] = candidates[-BORDER_PX:, :] = False
+        candidates[:, :BORDER_PX] = candidates[:, -BORDER_PX:] = False
+        if candidates.sum() < self.min_area:
+            return empty
+        labels = self._colour_labels(frame.rgb, candidates)
+        # On a table top, the top's own colour is not an object.
+        on_top = geometry.raised & candidates
+        top_colours = np.bincount(labels[on_top].ravel(), minlength=COLOUR_CLUSTERS) if on_top.any() else None
+        masks, scores = [], []
+        for c in range(COLOUR_CLUSTERS):
+            region = candidates & (labels == c)
+            if top_colours is not None and top_colours[c] > 0.3 * top_colours.sum():
+                region &= ~geometry.raised
+            count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
+            for label in range(1, count):
+                x, y, bw, bh, area = (int(v) for v in stats[label])
+                if area < self.min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
+                    continue
+                border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
+                masks.append(comp == label)
+                scores.append(0.5 * objectness(area, bw, bh, border))
+        if not masks:
+            return empty
+        return MaskSet(np.stack(masks), np.array(scores))

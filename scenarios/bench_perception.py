@@ -1,0 +1,210 @@
+"""Perception benchmarks (paper section IV-D on our own renders): class-agnostic AP@50 against the
+simulator's instance masks, text / paraphrase / reference-image / novel-mesh mask retrieval, FPS.
+
+Frames are rendered from benchmark seeds that training never used (scenarios.encoder_data), from
+the robot's camera height and pitch, and every held-out mesh is added to each apartment. The
+instance image is used for scoring only; the pipeline sees RGB-D + pose.
+
+Retrieval, per frame and per visible target object: the frame's masks are ranked by
+<f(mask), t(query)>; a rank is a hit when that mask covers >= 0.5 of the area of an object that
+answers the query (same category and colour for "a {colour} {category}"; same category for a
+paraphrase; same category and variant for a reference image), and >= 0.5 of the mask lies on
+that object (so a mask of the whole table with the mug on it is not a hit).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from falh.config import EMBEDDED_PERCEPTION, PerceptionConfig
+from falh.perception import TEXT_ENCODERS
+from falh.perception.pipeline import PerceptionPipeline
+from robot_sim.world import ApartmentConfig, build_apartment
+from scenarios.bench_queries import PARAPHRASES
+from scenarios.encoder_data import BENCH_SEEDS, NOVEL_MESH_VARIANTS, add_novel_mesh_objects, instance_boxes, views_of
+from scenarios.encoder_texts import training_texts
+from scenarios.sim_views import ViewConfig, template_for_seed
+
+COVER = 0.5
+TARGETS = {"top1": 0.70, "top3": 0.90, "paraphrase_top1": 0.60, "image_top1": 0.70, "novel_mesh_top1": 0.60,
+           "ap50": 0.50, "fps": 5.0}
+
+
+@dataclass(frozen=True)
+class BenchConfig:
+    n_apartments: int = 4
+    views_per_apartment: int = 12
+    targeted_fraction: float = 0.75
+    min_target_px: int = 100  # targets smaller than a 10x10 patch are not asked for
+    min_gt_px: int = 64  # = PerceptionConfig.min_mask_area_px: smaller instances cannot be proposed
+    perception: PerceptionConfig = field(default_factory=lambda: EMBEDDED_PERCEPTION)
+
+
+@dataclass
+class BenchFrame:
+    view: object  # SimView
+    objects: dict[int, tuple[str, str, str]]  # body -> (category, colour, variant) visible in it
+    areas: dict[int, int]
+    boxes: dict[int, tuple[int, int, int, int]]
+
+
+def render_bench_frames(cfg: BenchConfig) -> list[list[BenchFrame]]:
+    """Frames grouped by apartment (reference-image queries take their crop from another frame)."""
+    groups = []
+    view_cfg = ViewConfig()
+    for seed in BENCH_SEEDS[: cfg.n_apartments]:
+        rng = np.random.default_rng([seed, 31])
+        with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
+            add_novel_mesh_objects(apt)
+            records = {o.body_id: (o.category, o.colour, o.variant) for o in apt.registry}
+            frames = []
+            for view in views_of(apt, rng, cfg.views_per_apartment, cfg.targeted_fraction, view_cfg, random_pitch=False):
+                inst = instance_boxes(view.body_ids)
+                objects = {b: records[b] for b, (n, _) in inst.items() if b in records and n >= cfg.min_gt_px}
+                frames.append(BenchFrame(view, objects, {b: inst[b][0] for b in objects}, {b: inst[b][1] for b in objects}))
+            groups.append(frames)
+    return groups
+
+
+def iou_matrix(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    p = pred.reshape(len(pred), -1).astype(np.float32)
+    g = gt.reshape(len(gt), -1).astype(np.float32)
+    inter = p @ g.T
+    union = p.sum(1)[:, None] + g.sum(1)[None, :] - inter
+    return inter / np.maximum(union, 1.0)
+
+
+def average_precision(scored: list[tuple[float, bool]], n_gt: int) -> float:
+    """COCO-style 101-point interpolated AP from (score, is-true-positive) over all frames."""
+    if n_gt == 0:
+        return float("nan")
+    if not scored:
+        return 0.0
+    order = sorted(scored, key=lambda s: -s[0])
+    tp = np.cumsum([1.0 if t else 0.0 for _, t in order])
+    fp = np.cumsum([0.0 if t else 1.0 for _, t in order])
+    recall, precision = tp / n_gt, tp / np.maximum(tp + fp, 1e-9)
+    precision = np.maximum.accumulate(precision[::-1])[::-1]
+    points = np.linspace(0, 1, 101)
+    idx = np.searchsorted(recall, points, side="left")
+    return float(np.mean([precision[i] if i < len(precision) else 0.0 for i in idx]))
+
+
+def _hits(masks: np.ndarray, order: np.ndarray, answers: list[np.ndarray], k: int) -> bool:
+    for i in order[:k]:
+        m = masks[i]
+        area = m.sum()
+        for a in answers:
+            inter = np.count_nonzero(m & a)
+            if inter >= COVER * a.sum() and inter >= COVER * area:
+                return True
+    return False
+
+
+def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None) -> dict:
+    training = {t.text for t in training_texts()}
+    leaked = [p for ps in PARAPHRASES.values() for p in ps if p in training]
+    if leaked:
+        raise RuntimeError(f"paraphrase queries coincide with training texts: {leaked}")
+    t0 = time.perf_counter()
+    groups = render_bench_frames(cfg)
+    render_s = time.perf_counter() - t0
+    pipeline = PerceptionPipeline.from_config(cfg.perception)
+    text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
+    scored: list[tuple[float, bool]] = []
+    n_gt = 0
+    hits = {k: [] for k in ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1")}
+    pipeline_s, n_frames, n_masks = 0.0, 0, 0
+    for g, frames in enumerate(groups):
+        for f_idx, fr in enumerate(frames):
+            frame = fr.view.frame(float(f_idx))
+            t = time.perf_counter()
+            result = pipeline(frame)
+            pipeline_s += time.perf_counter() - t
+            n_frames += 1
+            n_masks += len(result.masks)
+            gt = {b: fr.view.body_ids == b for b in fr.objects}
+            n_gt += len(gt)
+            if len(result.masks) and gt:
+                bodies = list(gt)
+                ious = iou_matrix(result.masks, np.stack([gt[b] for b in bodies]))
+                taken = set()
+                for i in np.argsort(-result.scores, kind="stable"):
+                    j = int(np.argmax(np.where([b in taken for b in bodies], -1, ious[i])))
+                    ok = ious[i, j] >= 0.5 and bodies[j] not in taken
+                    if ok:
+                        taken.add(bodies[j])
+                    scored.append((float(result.scores[i]), bool(ok)))
+            else:
+                scored.extend((float(s), False) for s in result.scores)
+            if not len(result.masks):
+                for body, (cat, colour, variant) in fr.objects.items():
+                    if fr.areas[body] >= cfg.min_target_px:
+                        novel = (cat, variant) in NOVEL_MESH_VARIANTS
+                        for key in (("novel_mesh_top1",) if novel else ("top1", "top3", "paraphrase_top1", "image_top1")):
+                            hits[key].append(False)
+                continue
+            for body, (cat, colour, variant) in fr.objects.items():
+                if fr.areas[body] < cfg.min_target_px:
+                    continue
+                same = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and k == colour]
+                query = text_encoder.encode_texts([f"{'an' if colour[0] in 'aeiou' else 'a'} {colour} {cat}"])[0]
+                order = np.argsort(-(result.features @ query), kind="stable")
+                if (cat, variant) in NOVEL_MESH_VARIANTS:
+                    hits["novel_mesh_top1"].append(_hits(result.masks, order, same, 1))
+                    continue
+                hits["top1"].append(_hits(result.masks, order, same, 1))
+                hits["top3"].append(_hits(result.masks, order, same, 3))
+                same_cat = [gt[b] for b, (c, _, _) in fr.objects.items() if c == cat]
+                phrases = PARAPHRASES[cat]
+                phrase = phrases[(g + f_idx + body) % len(phrases)]
+                pq = text_encoder.encode_texts([phrase])[0]
+                hits["paraphrase_top1"].append(_hits(result.masks, np.argsort(-(result.features @ pq), kind="stable"), same_cat, 1))
+                ref = _reference_crop(frames, f_idx, body)
+                if ref is not None:
+                    iq = pipeline.image_encoder.encode_images([ref])[0]
+                    same_look = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and v == variant]
+                    hits["image_top1"].append(_hits(result.masks, np.argsort(-(result.features @ iq), kind="stable"), same_look, 1))
+        log(f"apartment {g + 1}/{len(groups)} done")
+    out = {name: round(float(np.mean(v)), 4) if v else float("nan") for name, v in hits.items()}
+    out["ap50"] = round(average_precision(scored, n_gt), 4)
+    out["fps"] = round(n_frames / pipeline_s, 2) if pipeline_s else float("nan")
+    out.update({"frames": n_frames, "gt_instances": n_gt, "masks_per_frame": round(n_masks / max(1, n_frames), 2),
+                "queries": {k: len(v) for k, v in hits.items()}, "seeds": list(BENCH_SEEDS[: cfg.n_apartments]),
+                "render_s": round(render_s, 1), "targets": TARGETS,
+                "passed": {k: bool(out[k] >= v) for k, v in TARGETS.items() if out.get(k) == out.get(k)}})
+    return out
+
+
+def _reference_crop(frames: list[BenchFrame], f_idx: int, body: int) -> np.ndarray | None:
+    """The same object's ground-truth box crop from the apartment frame that shows it largest,
+    other than the query frame: a reference photo taken from another viewpoint."""
+    best, best_area = None, 0
+    for j, other in enumerate(frames):
+        if j == f_idx or body not in other.areas:
+            continue
+        if other.areas[body] > best_area:
+            best, best_area = other, other.areas[body]
+    if best is None:
+        return None
+    x0, y0, x1, y1 = best.boxes[body]
+    return np.ascontiguousarray(best.view.rgb[y0:y1, x0:x1])
+
+
+def run_perception_bench(cfg: BenchConfig = BenchConfig(n_apartments=2, views_per_apartment=10), warmup: int = 2) -> dict:
+    """Masks + encoding per frame at 424x240 (the pipeline the memory thread runs)."""
+    frames = [fr.view.frame(float(i)) for group in render_bench_frames(cfg) for i, fr in enumerate(group)]
+    pipeline = PerceptionPipeline.from_config(cfg.perception)
+    for f in frames[:warmup]:
+        pipeline(f)
+    masks, t0 = 0, time.perf_counter()
+    for f in frames:
+        masks += len(pipeline(f).masks)
+    dt = time.perf_counter() - t0
+    h, w = frames[0].shape
+    return {"fps": round(len(frames) / dt, 2), "ms_per_frame": round(1000 * dt / len(frames), 1),
+            "masks_per_frame": round(masks / len(frames), 2), "frames": len(frames), "resolution": f"{w}x{h}",
+            "torch_threads": cfg.perception.models.torch_threads, "target_fps": TARGETS["fps"],
+            "passed": bool(len(frames) / dt >= TARGETS["fps"])}

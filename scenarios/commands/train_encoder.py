@@ -1,0 +1,37 @@
+"""`falh-sim train-encoder`: render labelled crops from the asset library and train the image
+encoder's projection head (EfficientNet-Lite0 -> MiniLM space), then write it atomically."""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+from falh.models.config import DEFAULT_HEAD
+from scenarios.commands._args import non_negative_int
+from scenarios.encoder_data import CropDataConfig
+from scenarios.encoder_training import TrainConfig, run_training
+
+NAME = "train-encoder"
+HELP = "train the default image encoder's projection head on crops rendered from the asset library"
+DEFAULT_CACHE = Path.home() / ".cache" / "falh-sim" / "encoder"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    d = TrainConfig()
+    p.add_argument("--seed", type=non_negative_int, default=d.seed, help="training seed (head init, batches, calibration)")
+    p.add_argument("--train-apartments", type=non_negative_int, default=d.n_train_apartments, help="training apartments")
+    p.add_argument("--val-apartments", type=non_negative_int, default=d.n_val_apartments, help="validation apartments")
+    p.add_argument("--views", type=non_negative_int, default=CropDataConfig.views_per_apartment, help="views per apartment")
+    p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
+    p.add_argument("--hidden", type=non_negative_int, default=d.hidden, help="hidden width of the head (0 = linear)")
+    p.add_argument("--out", type=Path, default=DEFAULT_HEAD, help="where to write the head (.npz)")
+    p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="backbone-feature cache")
+    p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
+
+
+def run(args: argparse.Namespace) -> dict:
+    cfg = TrainConfig(seed=args.seed, n_train_apartments=args.train_apartments, n_val_apartments=args.val_apartments,
+                      data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views), epochs=args.epochs,
+                      hidden=args.hidden)
+    return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -1,0 +1,180 @@
+"""Labelled crops rendered from seeded apartments, for training and validating the image head.
+
+Seeds are split once, here: training seeds, validation seeds and benchmark seeds never overlap.
+Some meshes are held out of training entirely (NOVEL_MESH_VARIANTS) so that the benchmark's
+novel_mesh_top1 measures generalisation to unseen shapes of known categories. Labels come from
+the simulator's instance image: ground truth used for training and scoring only.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from robot_sim.errors import SimError
+from robot_sim.world import ApartmentConfig, build_apartment
+from robot_sim.world.apartment import Apartment
+from scenarios.encoder_texts import BACKGROUND
+from scenarios.sim_views import NO_BODY, Lighting, SimView, ViewConfig, camera_pose, furniture_bodies, render_view, sample_pose, template_for_seed
+
+TRAIN_SEEDS = tuple(range(100, 164))
+VALIDATION_SEEDS = tuple(range(900, 906))
+BENCH_SEEDS = tuple(range(0, 20))
+assert not (set(TRAIN_SEEDS) & set(VALIDATION_SEEDS)) and not (set(TRAIN_SEEDS) | set(VALIDATION_SEEDS)) & set(BENCH_SEEDS)
+
+# (category, variant): one mesh of every category that has two distinct meshes.
+NOVEL_MESH_VARIANTS = frozenset({("mug", "pybullet-white"), ("bottle", "yellow"), ("spray bottle", "white"),
+                                 ("can", "blue"), ("cereal box", "white")})
+
+SPLIT_TRAIN, SPLIT_SEEN, SPLIT_NOVEL = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class CropDataConfig:
+    views_per_apartment: int = 30
+    targeted_fraction: float = 0.6  # views aimed at an object: closer, bigger crops, like fine search
+    min_object_px: int = 30
+    min_furniture_px: int = 400
+    furniture_per_view: int = 2
+    background_per_view: int = 3
+    # Two differently jittered and augmented crops per object and view: rendering a view costs
+    # ~30x more than one more crop's backbone pass.
+    max_crops_per_object_view: int = 2
+
+
+@dataclass
+class CropSet:
+    crops: list[np.ndarray]
+    category: list[str]
+    colour: list[str | None]
+    variant: list[str]
+    split: list[int]
+    seed: list[int]
+
+    @staticmethod
+    def empty() -> "CropSet":
+        return CropSet([], [], [], [], [], [])
+
+    def add(self, crop: np.ndarray, category: str, colour: str | None, variant: str, split: int, seed: int) -> None:
+        self.crops.append(crop)
+        self.category.append(category)
+        self.colour.append(colour)
+        self.variant.append(variant)
+        self.split.append(split)
+        self.seed.append(seed)
+
+    def __len__(self) -> int:
+        return len(self.crops)
+
+
+def jittered_box(bbox: tuple[int, int, int, int], shape: tuple[int, int], rng: np.random.Generator) -> tuple[int, int, int, int]:
+    """A box around the instance as an imperfect mask would give it: sides moved by -10..+25 %."""
+    x0, y0, x1, y1 = bbox
+    w, h = x1 - x0, y1 - y0
+    d = rng.uniform(-0.1, 0.25, 4) * np.array([w, h, w, h])
+    nx0, ny0 = int(math.floor(x0 - d[0])), int(math.floor(y0 - d[1]))
+    nx1, ny1 = int(math.ceil(x1 + d[2])), int(math.ceil(y1 + d[3]))
+    nx0, ny0 = max(0, nx0), max(0, ny0)
+    nx1, ny1 = min(shape[1], max(nx1, nx0 + 2)), min(shape[0], max(ny1, ny0 + 2))
+    return nx0, ny0, nx1, ny1
+
+
+def augment(crop: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Photometric and resolution changes the renderer's lighting does not cover."""
+    out = crop.astype(np.float32)
+    out = out * rng.uniform(0.75, 1.25) + rng.uniform(-20, 20)
+    out += rng.normal(0.0, rng.uniform(0.0, 6.0), out.shape)
+    out = np.clip(out, 0, 255).astype(np.uint8)
+    if rng.random() < 0.5:
+        out = out[:, ::-1]
+    h, w = out.shape[:2]
+    if rng.random() < 0.3 and min(h, w) >= 8:
+        f = rng.uniform(0.4, 0.8)
+        small = cv2.resize(out, (max(2, int(w * f)), max(2, int(h * f))), interpolation=cv2.INTER_AREA)
+        out = cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.ascontiguousarray(out)
+
+
+def instance_boxes(body_ids: np.ndarray) -> dict[int, tuple[int, tuple[int, int, int, int]]]:
+    """body id -> (pixel count, [x0, y0, x1, y1)) for every body in the instance image."""
+    out = {}
+    flat = body_ids.ravel()
+    ids, counts = np.unique(flat[flat != NO_BODY], return_counts=True)
+    for body, count in zip(ids.tolist(), counts.tolist()):
+        ys, xs = np.nonzero(body_ids == body)
+        out[body] = (count, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1))
+    return out
+
+
+def _background_box(view: SimView, structure: np.ndarray, rng: np.random.Generator) -> tuple[int, int, int, int] | None:
+    h, w = structure.shape
+    for _ in range(10):
+        bw, bh = int(rng.integers(16, 140)), int(rng.integers(16, 100))
+        x0, y0 = int(rng.integers(0, w - bw)), int(rng.integers(0, h - bh))
+        if structure[y0:y0 + bh, x0:x0 + bw].mean() >= 0.85:
+            return x0, y0, x0 + bw, y0 + bh
+    return None
+
+
+def views_of(apt: Apartment, rng: np.random.Generator, n_views: int, targeted_fraction: float, view_cfg: ViewConfig,
+             random_pitch: bool = True):
+    grid = apt.free_space_grid(0.05, clearance=0.35)
+    targets = [np.array(o.position) for o in apt.registry]
+    for i in range(n_views):
+        targeted = rng.random() < targeted_fraction
+        x, y, yaw = sample_pose(apt, rng, grid, targets if targeted else None)
+        pitch = float(rng.uniform(5.0, 35.0)) if (targeted and random_pitch) else None
+        yield render_view(apt.client, camera_pose(x, y, yaw, view_cfg, pitch), view_cfg, Lighting.random(rng))
+
+
+def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, training: bool,
+                         view_cfg: ViewConfig = ViewConfig()) -> None:
+    rng = np.random.default_rng([seed, 77])
+    with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
+        if not training:
+            add_novel_mesh_objects(apt)
+        records = {o.body_id: o for o in apt.registry}
+        furniture = furniture_bodies(apt)
+        structural = set(apt.static_body_ids) - set(furniture)
+        for view in views_of(apt, rng, config.views_per_apartment, config.targeted_fraction, view_cfg):
+            boxes = instance_boxes(view.body_ids)
+            for body, (count, bbox) in boxes.items():
+                rec = records.get(body)
+                if rec is None or count < config.min_object_px:
+                    continue
+                novel = (rec.category, rec.variant) in NOVEL_MESH_VARIANTS
+                if training and novel:
+                    continue  # held out of training entirely
+                split = SPLIT_TRAIN if training else (SPLIT_NOVEL if novel else SPLIT_SEEN)
+                for _ in range(config.max_crops_per_object_view if training else 1):
+                    x0, y0, x1, y1 = jittered_box(bbox, view.body_ids.shape, rng) if training else bbox
+                    crop = view.rgb[y0:y1, x0:x1]
+                    out.add(augment(crop, rng) if training else np.ascontiguousarray(crop), rec.category, rec.colour,
+                            rec.variant, split, seed)
+            big = [(b, bb) for b, (c, bb) in boxes.items() if b in furniture and c >= config.min_furniture_px]
+            for k in rng.permutation(len(big))[: config.furniture_per_view]:
+                body, bbox = big[int(k)]
+                x0, y0, x1, y1 = jittered_box(bbox, view.body_ids.shape, rng)
+                out.add(augment(view.rgb[y0:y1, x0:x1], rng) if training else view.rgb[y0:y1, x0:x1].copy(),
+                        furniture[body], None, "furniture", SPLIT_TRAIN if training else SPLIT_SEEN, seed)
+            structure = np.isin(view.body_ids, list(structural)) | (view.body_ids == NO_BODY)
+            for _ in range(config.background_per_view):
+                box = _background_box(view, structure, rng)
+                if box is not None:
+                    x0, y0, x1, y1 = box
+                    out.add(augment(view.rgb[y0:y1, x0:x1], rng), BACKGROUND, None, BACKGROUND,
+                            SPLIT_TRAIN if training else SPLIT_SEEN, seed)
+
+
+def add_novel_mesh_objects(apt: Apartment) -> list[str]:
+    """Put every held-out mesh into a held-out apartment, so each benchmark/validation world
+    contains the shapes training never saw (random population alone rarely picks them)."""
+    added = []
+    for k, (category, variant) in enumerate(sorted(NOVEL_MESH_VARIANTS)):
+        try:
+            added.append(apt.add_object(category, variant, seed=k).id)
+        except SimError:
+            continue  # no free spot on a compatible support in this layout; the others still come
+    return added

@@ -1,0 +1,248 @@
+"""Train the projection head: frozen EfficientNet-Lite0 features -> the frozen MiniLM text space.
+
+Loss: multi-positive InfoNCE in both directions. Image -> text over every training text (a crop's
+positives are the texts that describe its category with its colour or with no colour; texts of
+its category with another colour are negatives, which is what makes colour words matter).
+Text -> image over the batch (a query must rank its object above walls, furniture and other
+objects, which is what retrieval asks). Backbone features are computed once and cached on disk,
+so a rerun with the same data settings trains in seconds.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from falh.config import PerceptionConfig
+from falh.models.config import DEFAULT_HEAD, ModelsConfig
+from falh.models.embedded import BACKBONE_DIM, EfficientNetBackbone, MiniLMTextEncoder
+from falh.models.weights import load_npz, save_npz
+from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
+                                    CropDataConfig, CropSet, crops_from_apartment)
+from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
+from robot_sim.world.assets import CATEGORIES, COLOURS
+
+DATA_VERSION = 1
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    seed: int = 0
+    n_train_apartments: int = 32
+    n_val_apartments: int = 6
+    data: CropDataConfig = field(default_factory=CropDataConfig)
+    crop_size_px: int = ModelsConfig.crop_size_px
+    hidden: int = 1024  # 0 = a linear head
+    epochs: int = 60
+    batch: int = 256
+    lr: float = 2e-3
+    weight_decay: float = 1e-4
+    input_dropout: float = 0.2
+    temperature: float = 0.05
+    text_to_image_weight: float = 1.0
+
+
+def _data_key(cfg: TrainConfig) -> str:
+    payload = json.dumps({"v": DATA_VERSION, "train": TRAIN_SEEDS[: cfg.n_train_apartments],
+                          "val": VALIDATION_SEEDS[: cfg.n_val_apartments], "data": asdict(cfg.data),
+                          "crop": cfg.crop_size_px, "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
+    return hashlib.sha256(payload.encode()).hexdigest()[:16]
+
+
+def build_features(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
+    """Render crops and extract backbone features, or load them from the cache."""
+    path = cache_dir / f"encoder-data-{_data_key(cfg)}.npz"
+    if path.is_file():
+        log(f"cached features {path}")
+        return load_npz(path, ("features", "category", "colour", "split", "seed"), "feature cache")
+    backbone = EfficientNetBackbone(cfg.crop_size_px)
+    crops = CropSet.empty()
+    t0 = time.perf_counter()
+    seeds = [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
+    feats = []
+    done = 0
+    for i, (seed, training) in enumerate(seeds):
+        crops_from_apartment(seed, cfg.data, crops, training)
+        feats.append(backbone.features(crops.crops[done:]))
+        done = len(crops)
+        log(f"apartment {i + 1}/{len(seeds)} (seed {seed}): {done} crops, {time.perf_counter() - t0:.0f} s")
+    arrays = {"features": np.concatenate(feats).astype(np.float16),
+              "category": np.array(crops.category), "colour": np.array([c or "" for c in crops.colour]),
+              "variant": np.array(crops.variant), "split": np.array(crops.split, np.int8), "seed": np.array(crops.seed, np.int32)}
+    save_npz(path, arrays)
+    return arrays
+
+
+def text_embeddings(encoder: MiniLMTextEncoder, texts: list[str], cache_dir: Path, log) -> np.ndarray:
+    """MiniLM embeddings of the training texts (~1 min for 4k texts on 2 cores), cached."""
+    key = hashlib.sha256("\n".join(texts).encode()).hexdigest()[:16]
+    path = cache_dir / f"encoder-texts-{key}.npz"
+    if path.is_file():
+        cached = load_npz(path, ("embeddings",), "text cache")["embeddings"]
+        if cached.shape == (len(texts), encoder.dim):
+            return cached.astype(np.float32)
+    log(f"encoding {len(texts)} training texts")
+    emb = encoder.encode_texts(texts)
+    save_npz(path, {"embeddings": emb})
+    return emb
+
+
+def label_tables(texts: list[TrainText], categories: np.ndarray, colours: np.ndarray):
+    """Per distinct (category, colour) label: which texts are positives and which count at all."""
+    labels = sorted(set(zip(categories.tolist(), colours.tolist())))
+    index = {lab: i for i, lab in enumerate(labels)}
+    pos = np.zeros((len(labels), len(texts)), bool)
+    for i, (cat, col) in enumerate(labels):
+        for j, t in enumerate(texts):
+            pos[i, j] = cat in t.categories and (t.colour is None or t.colour == col)
+    crop_label = np.array([index[(c, k)] for c, k in zip(categories.tolist(), colours.tolist())])
+    return labels, pos, crop_label
+
+
+def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log):
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    mean, std = feats.mean(0), feats.std(0) + 1e-4
+    x_all = torch.from_numpy(((feats - mean) / std).astype(np.float32))
+    t_emb = torch.from_numpy(text_emb)
+    pos_t = torch.from_numpy(pos)
+    lab_t = torch.from_numpy(crop_label)
+    dim = text_emb.shape[1]
+    if cfg.hidden:
+        head = torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, cfg.hidden),
+                                   torch.nn.GELU(approximate="tanh"), torch.nn.Linear(cfg.hidden, dim))
+    else:
+        head = torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, dim))
+    opt = torch.optim.AdamW(head.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(1, len(x_all) // cfg.batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
+    neg_inf = torch.tensor(-1e9)
+    for epoch in range(cfg.epochs):
+        order = torch.from_numpy(rng.permutation(len(x_all)))
+        total = 0.0
+        for k in range(steps_per_epoch):
+            idx = order[k * cfg.batch:(k + 1) * cfg.batch]
+            z = torch.nn.functional.normalize(head(x_all[idx]), dim=1)
+            logits = z @ t_emb.T / cfg.temperature
+            p = pos_t[lab_t[idx]]
+            loss_i2t = (torch.logsumexp(logits, 1) - torch.logsumexp(torch.where(p, logits, neg_inf), 1)).mean()
+            # text -> image: one positive text per crop, ranked against every crop in the batch.
+            choice = torch.multinomial(p.float(), 1).squeeze(1)
+            t2i = logits[:, choice].T  # [text_k, crop_j]
+            p2 = p[:, choice].T
+            loss_t2i = (torch.logsumexp(t2i, 1) - torch.logsumexp(torch.where(p2, t2i, neg_inf), 1)).mean()
+            loss = loss_i2t + cfg.text_to_image_weight * loss_t2i
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            sched.step()
+            total += float(loss.detach())
+        if epoch % 10 == 0 or epoch == cfg.epochs - 1:
+            log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / steps_per_epoch:.3f}")
+    head.eval()
+    linears = [m for m in head if isinstance(m, torch.nn.Linear)]
+    arrays = {"feat_mean": mean.astype(np.float32), "feat_std": std.astype(np.float32)}
+    for i, lin in enumerate(linears, 1):
+        arrays[f"w{i}"] = lin.weight.detach().numpy().T.astype(np.float16)
+        arrays[f"b{i}"] = lin.bias.detach().numpy().astype(np.float16)
+    return arrays
+
+
+def _rank_metrics(z: np.ndarray, categories: np.ndarray, colours: np.ndarray, mask: np.ndarray, encode) -> dict[str, float]:
+    """Crop -> category among all 38 object categories ("a {name}"), and crop -> colour among
+    its category's library colours ("a {colour} {name}")."""
+    names = [c.name for c in CATEGORIES]
+    cat_emb = encode([f"a {n}" for n in names])
+    sel = np.flatnonzero(mask & np.isin(categories, names))
+    if len(sel) == 0:
+        return {"n": 0}
+    sims = z[sel] @ cat_emb.T
+    truth = np.array([names.index(c) for c in categories[sel]])
+    ranks = (sims > sims[np.arange(len(sel)), truth][:, None]).sum(1)
+    colour_hits = []
+    for i in sel:
+        cat = next(c for c in CATEGORIES if c.name == categories[i])
+        options = sorted({v.colour for v in cat.variants})
+        if len(options) < 2:
+            continue
+        emb = encode([f"a {k} {cat.name}" for k in options])
+        colour_hits.append(options[int(np.argmax(emb @ z[i]))] == colours[i])
+    return {"n": int(len(sel)), "top1": float(np.mean(ranks == 0)), "top3": float(np.mean(ranks < 3)),
+            "colour_top1": float(np.mean(colour_hits)) if colour_hits else float("nan")}
+
+
+def fit_calibration(z: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, texts: list[TrainText],
+                    rng: np.random.Generator) -> tuple[float, float]:
+    """Logistic p(match | cosine) = sigmoid(a * cos + b), fit on validation crops: each crop
+    against one of its positive texts and three texts of other categories."""
+    cos, y = [], []
+    for i in range(len(z)):
+        p = pos[crop_label[i]]
+        plain = np.array([t.colour is None for t in texts])
+        pos_idx, neg_idx = np.flatnonzero(p), np.flatnonzero(~p & plain)
+        if len(pos_idx):
+            cos.append(float(z[i] @ text_emb[rng.choice(pos_idx)]))
+            y.append(1.0)
+        for j in rng.choice(neg_idx, 3, replace=False):
+            cos.append(float(z[i] @ text_emb[j]))
+            y.append(0.0)
+    c, t = np.array(cos), np.array(y)
+    a, b = 10.0, -5.0
+    ridge = 1e-3 * len(c)  # keeps the slope finite when validation pairs separate perfectly
+    for _ in range(100):  # Newton's method on the ridge-penalised logistic log-likelihood
+        pr = 1.0 / (1.0 + np.exp(-np.clip(a * c + b, -50, 50)))
+        g = np.array([np.sum((pr - t) * c) + ridge * a, np.sum(pr - t)])
+        w = pr * (1 - pr)
+        H = np.array([[np.sum(w * c * c) + ridge, np.sum(w * c)], [np.sum(w * c), np.sum(w) + 1e-6]])
+        step = np.linalg.solve(H, g)
+        a, b = a - step[0], b - step[1]
+        if np.abs(step).max() < 1e-8:
+            break
+    return float(a), float(b)
+
+
+def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEAD, log=print) -> dict:
+    t0 = time.perf_counter()
+    texts = training_texts()
+    text_encoder = MiniLMTextEncoder(PerceptionConfig())
+    text_emb = text_embeddings(text_encoder, [t.text for t in texts], cache_dir, log)
+    data = build_features(cfg, cache_dir, log)
+    t_data = time.perf_counter() - t0
+    feats = data["features"].astype(np.float32)
+    categories, colours, split = data["category"], data["colour"], data["split"]
+    labels, pos, crop_label = label_tables(texts, categories, colours)
+    train = split == SPLIT_TRAIN
+    t1 = time.perf_counter()
+    arrays = train_head(cfg, feats[train], crop_label[train], pos, text_emb, log)
+    t_train = time.perf_counter() - t1
+    arrays["crop_size"] = np.array(cfg.crop_size_px, np.int32)
+    from falh.models.embedded import ProjectionHead
+
+    head = ProjectionHead(arrays, out_path)
+    z = head(feats)
+    seen, novel = split == SPLIT_SEEN, split == SPLIT_NOVEL
+    val_seen = _rank_metrics(z, categories, colours, seen, text_encoder.encode_texts)
+    val_novel = _rank_metrics(z, categories, colours, novel, text_encoder.encode_texts)
+    train_metrics = _rank_metrics(z, categories, colours, train, text_encoder.encode_texts)
+    val_idx = np.flatnonzero(seen & (categories != BACKGROUND))
+    a, b = fit_calibration(z[val_idx], crop_label[val_idx], pos, text_emb, texts, np.random.default_rng(cfg.seed))
+    arrays["calib_a"], arrays["calib_b"] = np.array(a, np.float32), np.array(b, np.float32)
+    report = {
+        "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
+        "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
+        "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
+        "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),
+        "val_novel_mesh_top1": round(val_novel.get("top1", float("nan")), 4),
+        "val_novel_mesh_top3": round(val_novel.get("top3", float("nan")), 4),
+        "calibration": [round(a, 3), round(b, 3)], "data_s": round(t_data, 1), "train_s": round(t_train, 1),
+        "head": str(out_path),
+    }
+    arrays["train_report"] = np.array(json.dumps(report, sort_keys=True))
+    save_npz(out_path, arrays)
+    return report
