@@ -36,8 +36,8 @@ class TrainConfig:
     n_val_apartments: int = 6
     data: CropDataConfig = field(default_factory=CropDataConfig)
     crop_size_px: int = ModelsConfig.crop_size_px
-    hidden: int = 1024  # 0 = a linear head
-    epochs: int = 60
+    hidden: int = 512  # 0 = a linear head
+    epochs: int = 15  # ~20 s an epoch on 2 shared cores; the loss flattens by then
     batch: int = 256
     lr: float = 2e-3
     weight_decay: float = 1e-4
@@ -143,8 +143,7 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
             opt.step()
             sched.step()
             total += float(loss.detach())
-        if epoch % 10 == 0 or epoch == cfg.epochs - 1:
-            log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / steps_per_epoch:.3f}")
+        log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / steps_per_epoch:.3f}")
     head.eval()
     linears = [m for m in head if isinstance(m, torch.nn.Linear)]
     arrays = {"feat_mean": mean.astype(np.float32), "feat_std": std.astype(np.float32)}

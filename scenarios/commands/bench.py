@@ -30,8 +30,36 @@ def _memory(args: argparse.Namespace) -> dict:
     return result
 
 
+def _perception_config(args: argparse.Namespace):
+    from falh.config import preset
+
+    name = "embedded" if args.preset == "default" else args.preset
+    return name, preset(name).perception
+
+
+def _retrieval(args: argparse.Namespace) -> dict:
+    from scenarios.bench_perception import BenchConfig, run_retrieval_bench
+
+    name, perception = _perception_config(args)
+    result = run_retrieval_bench(BenchConfig(perception=perception))
+    result["preset"] = name
+    return result
+
+
+def _perception(args: argparse.Namespace) -> dict:
+    from scenarios.bench_perception import BenchConfig, run_perception_bench
+
+    name, perception = _perception_config(args)
+    result = run_perception_bench(BenchConfig(n_apartments=2, views_per_apartment=10, perception=perception))
+    result["preset"] = name
+    return result
+
+
 BENCHES: dict[str, Bench] = {
     "memory": Bench("FALH grid memory: MB per 20 m^2, query / visit-order latency, thread ingest rate", _memory),
+    "retrieval": Bench("held-out renders: ap50, text top1/top3, paraphrase, image and novel-mesh top1, fps "
+                       "(preset 'default' means the embedded models)", _retrieval),
+    "perception": Bench("masks + encoding per 424x240 frame: fps, ms_per_frame, masks_per_frame", _perception),
 }
 
 

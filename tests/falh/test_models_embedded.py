@@ -1,0 +1,94 @@
+"""The offline default models: load without any network, behave sanely on bad input."""
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch", reason="torch not installed (pip install torch==2.13.0)")
+os.environ["HF_HUB_OFFLINE"] = "1"  # prove the defaults never reach for a model hub
+
+from falh.config import EMBEDDED_PERCEPTION  # noqa: E402
+from falh.errors import FalhError  # noqa: E402
+from falh.frames import RGBDFrame  # noqa: E402
+from falh.models.config import ModelsConfig  # noqa: E402
+from falh.perception import FULL_SEGMENTERS, IMAGE_ENCODERS, TEXT_ENCODERS, PerceptionPipeline  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def text_encoder():
+    return TEXT_ENCODERS.create("minilm-l6", EMBEDDED_PERCEPTION)
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    return PerceptionPipeline.from_config(EMBEDDED_PERCEPTION)
+
+
+def _frame(rgb: np.ndarray, depth: np.ndarray) -> RGBDFrame:
+    h, w = depth.shape
+    K = np.array([[200.0, 0, w / 2], [0, 200.0, h / 2], [0, 0, 1]])
+    return RGBDFrame(rgb, depth.astype(np.float32), K, np.eye(4), 0.0)
+
+
+def test_text_encoder_is_offline_normalised_and_knows_synonyms(text_encoder):
+    t = text_encoder.encode_texts(["couch", "a sofa", "a coffee mug", "something to drink coffee from", "a hammer"])
+    assert t.shape == (5, 384) and t.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1.0, atol=1e-5)
+    assert t[0] @ t[1] > t[0] @ t[2]
+    assert t[3] @ t[2] > t[3] @ t[4]
+    again = text_encoder.encode_texts(["a hammer"])  # served from the cache, identical
+    np.testing.assert_array_equal(again[0], t[4])
+
+
+def test_image_encoder_outputs_unit_vectors(pipeline):
+    crops = [np.full((30, 12, 3), (200, 30, 30), np.uint8), np.zeros((5, 40, 3), np.uint8)]
+    f = pipeline.image_encoder.encode_images(crops)
+    assert f.shape == (2, 384) and f.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(f, axis=1), 1.0, atol=1e-4)
+    assert pipeline.image_encoder.encode_images([]).shape == (0, 384)
+
+
+def test_bad_backend_name_lists_valid_names():
+    with pytest.raises(FalhError, match=r"unknown image encoder 'clip-typo'; valid names: .*effnet-lite0-minilm"):
+        IMAGE_ENCODERS.create("clip-typo", EMBEDDED_PERCEPTION)
+
+
+def test_missing_head_names_the_file_and_how_to_make_it(tmp_path):
+    missing = tmp_path / "head.npz"
+    cfg = dataclasses.replace(EMBEDDED_PERCEPTION, models=ModelsConfig(image_head_path=str(missing)))
+    with pytest.raises(FalhError, match=r"head\.npz not found.*falh-sim train-encoder"):
+        IMAGE_ENCODERS.create("effnet-lite0-minilm", cfg)
+
+
+def test_black_and_depthless_frames_yield_no_masks(pipeline):
+    h, w = 60, 80
+    rng = np.random.default_rng(0)
+    black = _frame(np.zeros((h, w, 3), np.uint8), np.full((h, w), 2.0))
+    no_depth = _frame(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), np.full((h, w), np.nan))
+    for frame in (black, no_depth):
+        result = pipeline(frame)
+        assert result.masks.shape == (0, h, w) and result.features.shape == (0, 384)
+        assert len(FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(frame)) == 0
+
+
+def test_a_box_on_a_floor_is_segmented(pipeline):
+    """A 20 cm cube on a floor plane seen from 1 m up: one object mask over the cube's pixels."""
+    h, w = 120, 160
+    fx = 120.0
+    K = np.array([[fx, 0, w / 2 - 0.5], [0, fx, h / 2 - 0.5], [0, 0, 1]])
+    # Camera looking straight down from z = 1 m: optical z = -world z.
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    depth = np.full((h, w), 1.0, np.float32)
+    rgb = np.full((h, w, 3), (150, 120, 90), np.uint8)
+    depth[50:70, 70:94] = 0.8
+    rgb[50:70, 70:94] = (200, 30, 30)
+    result = pipeline(RGBDFrame(rgb, depth, K, T, 0.0))
+    truth = np.zeros((h, w), bool)
+    truth[50:70, 70:94] = True
+    ious = [(m & truth).sum() / (m | truth).sum() for m in result.masks]
+    assert ious and max(ious) > 0.7
