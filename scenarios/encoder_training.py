@@ -37,7 +37,7 @@ class TrainConfig:
     data: CropDataConfig = field(default_factory=CropDataConfig)
     crop_size_px: int = ModelsConfig.crop_size_px
     hidden: int = 512  # 0 = a linear head
-    epochs: int = 15  # ~20 s an epoch on 2 shared cores; the loss flattens by then
+    epochs: int = 6  # 20-50 s an epoch on 2 shared cores
     batch: int = 256
     lr: float = 2e-3
     weight_decay: float = 1e-4

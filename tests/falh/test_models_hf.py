@@ -33,16 +33,19 @@ def _frame(h=48, w=64) -> RGBDFrame:
     return RGBDFrame(rgb, np.full((h, w), 2.0, np.float32), K, np.eye(4), 0.0)
 
 
+def _tiny_towers(tok, max_positions: int) -> dict:
+    """Text and vision towers of a CLIP-like model, small enough to build in milliseconds."""
+    layers = dict(hidden_size=32, intermediate_size=64, num_hidden_layers=1, num_attention_heads=2)
+    return dict(text_config=dict(vocab_size=tok.vocab_size, max_position_embeddings=max_positions,
+                                 eos_token_id=tok.sep_token_id, **layers),
+                vision_config=dict(image_size=32, patch_size=16, **layers))
+
+
 @pytest.fixture(scope="module")
 def tiny_clip(tmp_path_factory):
     path = tmp_path_factory.mktemp("tiny-clip")
     tok = _tokenizer()
-    cfg = transformers.CLIPConfig(
-        text_config=dict(vocab_size=tok.vocab_size, hidden_size=32, intermediate_size=64, num_hidden_layers=1,
-                         num_attention_heads=2, max_position_embeddings=64, eos_token_id=tok.sep_token_id),
-        vision_config=dict(hidden_size=32, intermediate_size=64, num_hidden_layers=1, num_attention_heads=2,
-                           image_size=32, patch_size=16),
-        projection_dim=24)
+    cfg = transformers.CLIPConfig(**_tiny_towers(tok, 64), projection_dim=24)
     torch.manual_seed(0)
     transformers.CLIPModel(cfg).save_pretrained(path)
     tok.save_pretrained(path)
@@ -86,12 +89,8 @@ def test_open_clip_backend_says_what_to_install():
 
 def test_owlvit_backend_loads_and_detects(tmp_path):
     tok = _tokenizer()
-    cfg = transformers.OwlViTConfig(
-        text_config=dict(vocab_size=tok.vocab_size, hidden_size=32, intermediate_size=64, num_hidden_layers=1,
-                         num_attention_heads=2, max_position_embeddings=128, eos_token_id=tok.sep_token_id),
-        vision_config=dict(hidden_size=32, intermediate_size=64, num_hidden_layers=1, num_attention_heads=2,
-                           image_size=32, patch_size=16),
-        projection_dim=32)
+    # The processor pads texts to the tokenizer's max length (128); OWL needs projection = width.
+    cfg = transformers.OwlViTConfig(**_tiny_towers(tok, 128), projection_dim=32)
     torch.manual_seed(0)
     transformers.OwlViTForObjectDetection(cfg).save_pretrained(tmp_path)
     image_processor = transformers.OwlViTImageProcessor(size={"height": 32, "width": 32}, crop_size={"height": 32, "width": 32})
