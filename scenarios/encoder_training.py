@@ -192,17 +192,15 @@ def fit_calibration(z: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text
             cos.append(float(z[i] @ text_emb[j]))
             y.append(0.0)
     c, t = np.array(cos), np.array(y)
-    a, b = 10.0, -5.0
-    ridge = 1e-3 * len(c)  # keeps the slope finite when validation pairs separate perfectly
-    for _ in range(100):  # Newton's method on the ridge-penalised logistic log-likelihood
-        pr = 1.0 / (1.0 + np.exp(-np.clip(a * c + b, -50, 50)))
-        g = np.array([np.sum((pr - t) * c) + ridge * a, np.sum(pr - t)])
-        w = pr * (1 - pr)
-        H = np.array([[np.sum(w * c * c) + ridge, np.sum(w * c)], [np.sum(w * c), np.sum(w) + 1e-6]])
-        step = np.linalg.solve(H, g)
-        a, b = a - step[0], b - step[1]
-        if np.abs(step).max() < 1e-8:
-            break
+    from scipy.optimize import minimize
+
+    ridge = 1e-3  # keeps the slope finite when validation pairs separate perfectly
+
+    def loss(ab: np.ndarray) -> float:
+        z = ab[0] * c + ab[1]
+        return float(np.mean(np.logaddexp(0.0, z) - t * z) + ridge * ab[0] ** 2)
+
+    a, b = minimize(loss, np.array([10.0, -3.0]), method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-8}).x
     return float(a), float(b)
 
 

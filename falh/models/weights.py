@@ -34,6 +34,7 @@ def save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     try:
         with open(tmp, "wb") as fh:
             np.savez_compressed(fh, **arrays)
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; weights are package data
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
