@@ -75,8 +75,8 @@ def test_black_and_depthless_frames_yield_no_masks(pipeline):
 
 
 def test_a_box_on_a_floor_is_segmented(pipeline):
-    """A 20 cm cube on a floor plane seen from 1 m up: one object mask over the cube's pixels."""
-    h, w = 120, 160
+    """A small box on a floor plane seen from 1 m up, in a 424x240 frame: one mask over it."""
+    h, w = 240, 424
     fx = 120.0
     K = np.array([[fx, 0, w / 2 - 0.5], [0, fx, h / 2 - 0.5], [0, 0, 1]])
     # Camera looking straight down from z = 1 m: optical z = -world z.
