@@ -30,4 +30,4 @@ def test_unknown_bench_and_unknown_preset_are_one_line_errors(only_bench, capsys
     assert info.value.code == 2 and "invalid choice" in capsys.readouterr().err
     assert cli.main(["bench", "memory", "--preset", "nope"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "valid presets: default, fast, paper" in err
+    assert len(err.splitlines()) == 1 and "unknown FALH preset 'nope'; valid presets: default," in err
