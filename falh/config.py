@@ -154,6 +154,8 @@ EMBEDDED_PERCEPTION = PerceptionConfig(
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
     "embedded": FalhConfig(perception=EMBEDDED_PERCEPTION),
+    # Deterministic colour-based doubles: fast unit and closed-loop tests only, never reported.
+    "test-doubles": FalhConfig(),
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.

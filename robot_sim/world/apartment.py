@@ -215,8 +215,14 @@ class Apartment:
         if variant.mesh is not None:
             body = create_mesh_body(self.client, variant, far, orientation, mass)
             self._mesh_vertices[body] = mesh_vertices(variant.mesh) * variant.mesh_scale
-            return body
-        return create_compound(self.client, variant.parts, far, orientation, mass=mass)
+        else:
+            body = create_compound(self.client, variant.parts, far, orientation, mass=mass)
+        # Rolling and spinning friction plus a little damping: without them balls roll forever and
+        # thin convex hulls (spatula, spray bottle) keep rocking on flat tops.
+        for link in range(-1, p.getNumJoints(body, physicsClientId=self.client)):
+            p.changeDynamics(body, link, rollingFriction=0.002, spinningFriction=0.002, linearDamping=0.1,
+                             angularDamping=0.3, physicsClientId=self.client)
+        return body
 
     def object_aabb(self, body: int) -> tuple[np.ndarray, np.ndarray]:
         """Exact AABB of an object. Bullet's own AABB of a rotated convex hull is loose (it rotates the
@@ -342,27 +348,40 @@ class Apartment:
         must_have = [rooms[int(k)] for k in rng.permutation(len(rooms))[: self.config.min_object_rooms]]
         used: set[str] = set()
         attempts = 0
-        while len(self._placed) < self.config.n_objects and attempts < self.config.n_objects * 6:
-            attempts += 1
-            # Rooms that must hold objects are served first, until each has one.
-            empty = [r for r in must_have if not any(pl.support.room == r.name for pl in self._placed.values())]
-            room = empty[0] if empty and attempts < 60 else rooms[int(rng.choice(len(rooms), p=weights / weights.sum()))]
-            kinds = ROOM_OBJECT_KINDS.get(room.kind, (room.kind,))
-            fitting = [c for c in assets.CATEGORIES if any(k in c.rooms for k in kinds)]
-            fresh = [c for c in fitting if c.name not in used] or fitting
-            category = fresh[int(rng.integers(len(fresh)))]
-            variant = category.variants[int(rng.integers(len(category.variants)))]
-            supports = self._compatible_supports(category, room.name)
-            if not supports:
-                continue
-            if self._spawn(category, variant, supports, rng) is not None:
-                used.add(category.name)
-        # Let physics settle everything; re-place what did not come to rest where it should.
+        # Spawn, settle, repair; objects that would not rest are replaced by new ones next round.
+        for _round in range(3):
+            while len(self._placed) < self.config.n_objects and attempts < self.config.n_objects * 8:
+                attempts += 1
+                # Rooms that must hold objects are served first, until each has one.
+                empty = [r for r in must_have if not any(pl.support.room == r.name for pl in self._placed.values())]
+                room = empty[0] if empty and attempts < 60 else rooms[int(rng.choice(len(rooms), p=weights / weights.sum()))]
+                kinds = ROOM_OBJECT_KINDS.get(room.kind, (room.kind,))
+                fitting = [c for c in assets.CATEGORIES if any(k in c.rooms for k in kinds)]
+                fresh = [c for c in fitting if c.name not in used] or fitting
+                category = fresh[int(rng.integers(len(fresh)))]
+                variant = category.variants[int(rng.integers(len(category.variants)))]
+                supports = self._compatible_supports(category, room.name)
+                if not supports:
+                    continue
+                if self._spawn(category, variant, supports, rng) is not None:
+                    used.add(category.name)
+            self._settle_and_repair(rng)
+            if len(self._placed) >= self.config.n_objects:
+                break
+        for oid in sorted(self._placed):
+            self.registry.add(self._record(oid))
+        object_rooms = {o.room for o in self.registry}
+        if len(self.registry) < min(self.config.n_objects, 25) or len(object_rooms) < min(self.config.min_object_rooms, len(rooms)):
+            raise SimError(f"apartment seed {self.config.seed} ({self.config.template}): only {len(self.registry)} objects "
+                           f"in {len(object_rooms)} rooms could be placed")
+
+    def _settle_and_repair(self, rng: np.random.Generator) -> None:
+        """Let physics settle everything; re-place what did not come to rest, drop what still fails."""
         for _round in range(3):
             self._settle()
             bad = [oid for oid in self._placed if not self._resting_ok(oid)]
             if not bad:
-                break
+                return
             for oid in bad:
                 pl = self._placed.pop(oid)
                 fp = self._try_place(pl.body, pl.category, pl.support, rng)
@@ -370,16 +389,9 @@ class Apartment:
                     p.removeBody(pl.body, physicsClientId=self.client)
                 else:
                     self._placed[oid] = _Placed(pl.body, pl.category, pl.variant, pl.support, fp)
-        else:
-            bad = [oid for oid in self._placed if not self._resting_ok(oid)]
-            for oid in bad:
-                p.removeBody(self._placed.pop(oid).body, physicsClientId=self.client)
-        for oid in sorted(self._placed):
-            self.registry.add(self._record(oid))
-        object_rooms = {o.room for o in self.registry}
-        if len(self.registry) < min(self.config.n_objects, 25) or len(object_rooms) < min(self.config.min_object_rooms, len(rooms)):
-            raise SimError(f"apartment seed {self.config.seed} ({self.config.template}): only {len(self.registry)} objects "
-                           f"in {len(object_rooms)} rooms could be placed")
+        self._settle()
+        for oid in [oid for oid in self._placed if not self._resting_ok(oid)]:
+            p.removeBody(self._placed.pop(oid).body, physicsClientId=self.client)
 
     # ---- relocation API ------------------------------------------------------------------------
     def _refresh_all(self) -> None:

@@ -5,71 +5,71 @@ world:
 queries:
 - kind: name
   target:
-    category: teddy bear
-  text: teddy bear
+    category: scissors
+  text: scissors
 - kind: name
   target:
-    category: tissue box
-  text: tissue box
+    category: remote control
+  text: remote control
 - kind: synonym
   target:
-    category: cushion
-  text: pillow
+    category: toy airplane
+  text: toy plane
 - kind: colour
   target:
-    object: laundry_basket_01
-  text: the white laundry basket
+    object: table_lamp_01
+  text: the yellow table lamp
 - kind: description
   target:
-    category: spray bottle
-  text: a bottle of cleaning liquid
+    category: spatula
+  text: a kitchen utensil for flipping food
 - kind: image
   target:
-    category: toy airplane
+    category: cushion
   image:
-    category: toy airplane
-    variant: red
-    seed: 261
+    category: cushion
+    variant: blue
+    seed: 477
 - kind: name
   target:
-    category: spatula
-  text: spatula
+    category: bottle
+  text: bottle
 - kind: colour
   target:
-    object: bottle_01
-  text: the white bottle
+    object: apple_01
+  text: the green apple
 - kind: synonym
   target:
-    category: apple
-  text: fruit
+    category: tissue box
+  text: tissues
 - kind: image
   target:
-    category: soccer ball
+    category: mug
   image:
-    category: soccer ball
-    variant: white
+    category: mug
+    variant: pybullet-white
     seed: 261
 events:
 - action: move
   at: after_exploration
-  object: toy_airplane_01
+  object: cushion_01
   seed: 562
 - action: move
   at: after_exploration
-  object: laundry_basket_01
+  object: table_lamp_01
   seed: 749
 - action: move
   at: after_exploration
-  object: teddy_bear_01
+  object: scissors_01
   seed: 412
 - action: move
   at: before_query
   query: 6
-  object: spatula_01
+  object: bottle_01
   seed: 246
 - action: move
   at: during_query
   query: 8
   after_s: 5.0
-  object: apple_01
+  object: tissue_box_01
   seed: 305

@@ -5,47 +5,47 @@ world:
 queries:
 - kind: name
   target:
-    category: cushion
-  text: cushion
-- kind: name
-  target:
     category: cereal box
   text: cereal box
+- kind: name
+  target:
+    category: hammer
+  text: hammer
 - kind: synonym
   target:
-    category: plate
-  text: dinner plate
+    category: rubiks cube
+  text: puzzle cube
 - kind: colour
   target:
     object: vase_01
   text: the blue vase
 - kind: description
   target:
-    category: soccer ball
-  text: a ball for playing football
+    category: potted plant
+  text: a plant growing in a pot
 - kind: image
   target:
-    category: remote control
+    category: cushion
   image:
-    category: remote control
-    variant: grey
-    seed: 955
+    category: cushion
+    variant: blue
+    seed: 972
 - kind: name
   target:
-    category: hammer
-  text: hammer
+    category: table lamp
+  text: table lamp
 - kind: colour
   target:
-    object: table_lamp_01
-  text: the white table lamp
+    object: plate_01
+  text: the white plate
 - kind: synonym
   target:
-    category: potted plant
-  text: houseplant
+    category: bowl
+  text: dish
 - kind: image
   target:
-    category: bowl
+    category: toy airplane
   image:
-    category: bowl
-    variant: white
-    seed: 126
+    category: toy airplane
+    variant: red
+    seed: 955

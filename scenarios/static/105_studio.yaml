@@ -5,16 +5,16 @@ world:
 queries:
 - kind: name
   target:
-    category: mug
-  text: mug
+    category: orange
+  text: orange
 - kind: name
   target:
-    category: sponge
-  text: sponge
+    category: spray bottle
+  text: spray bottle
 - kind: synonym
   target:
-    category: remote control
-  text: tv remote
+    category: rubber duck
+  text: duck
 - kind: colour
   target:
     object: cushion_01
@@ -36,16 +36,16 @@ queries:
   text: alarm clock
 - kind: colour
   target:
-    object: shoe_01
-  text: the black shoe
+    object: soccer_ball_01
+  text: the white soccer ball
 - kind: synonym
   target:
     category: banana
   text: bananas
 - kind: image
   target:
-    category: orange
+    category: pitcher
   image:
-    category: orange
-    variant: orange
+    category: pitcher
+    variant: blue
     seed: 982

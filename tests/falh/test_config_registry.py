@@ -36,7 +36,7 @@ def test_bad_overrides_name_the_field(data, words):
 
 
 def test_unknown_preset_lists_valid():
-    with pytest.raises(FalhError, match="default, embedded, fast, paper"):
+    with pytest.raises(FalhError, match="default, embedded, fast, paper, test-doubles"):
         preset("nope")
 
 

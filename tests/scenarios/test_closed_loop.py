@@ -1,0 +1,68 @@
+"""A tiny scenario end to end: real PyBullet, real OMPL, real memory thread, real Rerun file."""
+from __future__ import annotations
+
+import json
+
+import pytest
+from rerun.chunk import RrdReader
+
+from scenarios.evaluate import evaluate, read_jsonl
+from scenarios.spec import parse_scenario
+
+TINY = {
+    "name": "tiny",
+    "world": {"seed": 4, "template": "studio", "n_objects": 25},
+    "explore": {"mode": "waypoints", "waypoints": [[-1.0, 0.5], [-2.0, -1.0]], "time_limit_s": 40.0},
+    "falh_preset": "test-doubles",
+    "queries": [{"text": "bowl", "target": {"category": "bowl"}, "time_limit_s": 25.0}],
+    "events": [{"action": "move", "at": "after_exploration", "object": "bowl_01"}],
+}
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    import yaml
+
+    folder = tmp_path_factory.mktemp("tiny")
+    path = folder / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    parse_scenario(TINY)  # the fixture itself is valid
+    result = evaluate([path], folder / "out", single_rrd=folder / "tiny.rrd")
+    return folder, result
+
+
+def test_tiny_episode_is_scored_and_written(tiny_run):
+    folder, result = tiny_run
+    assert len(result.records) == 1
+    rec = result.records[0]
+    assert rec["relocated"] is True  # the bowl moved after exploration
+    for key in ("success", "spl", "goal_error_m", "candidates_visited", "time_s", "path_length_m", "memory_mb", "reason"):
+        assert key in rec
+    assert rec["time_s"] <= 25.0 + 1.0 and rec["memory_mb"] > 0
+    assert read_jsonl(folder / "out" / "queries.jsonl") == [json.loads(json.dumps(rec, sort_keys=True))]
+    summary = json.loads((folder / "out" / "summary.json").read_text())
+    for key in ("episodes", "queries", "success_rate", "spl", "mean_goal_error_m", "wall_s", "static", "relocated"):
+        assert key in summary
+    assert summary["relocated"]["queries"] == 1 and summary["static"]["queries"] == 0
+
+
+def test_recording_has_the_episode_streams(tiny_run):
+    folder, _ = tiny_run
+    entities = {str(c.entity_path) for c in RrdReader(str(folder / "tiny.rrd")).stream().to_chunks()}
+    for expected in ("/world/apartment/walls", "/world/objects", "/world/robot/true", "/world/robot/estimated",
+                     "/world/trajectory/true", "/world/trajectory/estimated", "/world/lidar/scan", "/world/robot/camera/rgb",
+                     "/world/robot/camera/depth", "/world/map/occupancy/occupied", "/world/memory/cells", "/world/candidates",
+                     "/events"):
+        assert expected in entities, f"missing stream {expected}"
+
+
+def test_missing_event_object_is_a_clear_error(tmp_path):
+    import yaml
+
+    from scenarios.errors import ScenarioError
+
+    bad = dict(TINY, events=[{"action": "remove", "object": "unicorn_09"}])
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ScenarioError, match=r"events\[0\].object: no object 'unicorn_09'"):
+        evaluate([path], tmp_path / "out")
