@@ -52,6 +52,12 @@ class PlannerConfig:
     # Planner in a process must therefore ask for the same one (checked).
     ompl_seed: int = 0
     check_step_fraction: float = 0.5    # motion checks every fraction * cell size
+    # Deterministic: planners stop after a number of iterations, not seconds, and every restart
+    # runs, so the same map and seed give the same path however loaded the machine is (eval
+    # reproducibility across worker counts). The time budget still bounds a hopeless search.
+    deterministic: bool = False
+    max_iterations: int = 20000         # RRTConnect iterations per solve in deterministic mode
+    simplify_iterations: int = 400      # simplifier rounds in deterministic mode
 
     def __post_init__(self) -> None:
         if self.planner not in PLANNERS:
@@ -239,17 +245,20 @@ class Planner:
         best, best_len = None, math.inf
         for attempt in range(1 if optimizing else cfg.restarts):
             now = time.perf_counter()
-            if attempt > 0 and now - t0 > cfg.restart_budget_fraction * cfg.time_budget_s:
+            if attempt > 0 and not cfg.deterministic and now - t0 > cfg.restart_budget_fraction * cfg.time_budget_s:
                 break
             # keep a share of the budget for simplification
             solve_s = (deadline - now) * (0.7 if cfg.simplify else 1.0)
-            if best is None:
+            if best is None and not cfg.deterministic:
                 solve_s = min(solve_s, seed_at - now)
-            if solve_s <= 0:
+            if solve_s <= 0 and not cfg.deterministic:
                 break
             if attempt > 0:
                 ss.clear()
-            ss.solve(solve_s)
+            if cfg.deterministic:
+                ss.solve(_iteration_limit(cfg.max_iterations))
+            else:
+                ss.solve(solve_s)
             if not ss.haveExactSolutionPath():
                 if best is None:
                     break
@@ -257,7 +266,10 @@ class Planner:
             raw = _path_xy(ss.getSolutionPath())
             candidate = raw
             if cfg.simplify:
-                ss.simplifySolution(max(1e-3, 0.5 * (deadline - time.perf_counter())))
+                if cfg.deterministic:
+                    ss.simplifySolution(_iteration_limit(cfg.simplify_iterations))
+                else:
+                    ss.simplifySolution(max(1e-3, 0.5 * (deadline - time.perf_counter())))
                 candidate = _path_xy(ss.getSolutionPath())
                 if not grid.path_free(candidate):  # smoothing may cut a corner: keep the raw path
                     candidate = raw
@@ -285,11 +297,27 @@ class Planner:
             st[0], st[1] = float(x), float(y)
             path.append(st)
         raw = _path_xy(path)
-        og.PathSimplifier(si).simplify(path, max(1e-3, deadline - time.perf_counter()))
+        if self.config.deterministic:
+            og.PathSimplifier(si).simplify(path, _iteration_limit(self.config.simplify_iterations))
+        else:
+            og.PathSimplifier(si).simplify(path, max(1e-3, deadline - time.perf_counter()))
         simplified = _path_xy(path)
         if grid.path_free(simplified):
             return simplified
         return raw if grid.path_free(raw) else None
+
+
+def _iteration_limit(n: int):
+    """A termination condition that fires after n checks: machine-speed independent."""
+    from ompl import base as ob
+
+    count = [0]
+
+    def done() -> bool:
+        count[0] += 1
+        return count[0] > n
+
+    return ob.PlannerTerminationCondition(done)
 
 
 def _path_xy(path) -> np.ndarray:

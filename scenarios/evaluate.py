@@ -112,30 +112,29 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
     explorations = {}
     if complete:
         progress(f"resuming: {len(complete)} episodes already done, {len(todo)} to run")
+    def collect(outcome) -> None:
+        eid, recs, expl, wall = outcome
+        _append_jsonl(jsonl, recs)  # on disk at once: kept even if a later episode fails
+        records.extend(recs)
+        explorations[eid] = expl
+        progress(f"{eid}: {sum(r['success'] for r in recs):.0f}/{len(recs)} found ({wall:.0f} s)")
+
+    rrd = str(rrd_dir) if rrd_dir else None
     if ray_address is not None:
-        outcomes = _run_on_ray(ray_address, [str(f) for f in todo], runner_config, str(rrd_dir) if rrd_dir else None)
-        for eid, recs, expl, wall in outcomes:
-            _append_jsonl(jsonl, recs)
-            records += recs
-            explorations[eid] = expl
-            progress(f"{eid}: {sum(r['success'] for r in recs):.0f}/{len(recs)} found ({wall:.0f} s)")
-    elif workers <= 1:
-        for f in todo:
-            eid, recs, expl, wall = _run_one(str(f), runner_config, str(rrd_dir) if rrd_dir else None,
-                                             str(single_rrd) if single_rrd else None)
-            _append_jsonl(jsonl, recs)
-            records += recs
-            explorations[eid] = expl
-            progress(f"{eid}: {sum(r['success'] for r in recs):.0f}/{len(recs)} found ({wall:.0f} s)")
+        for outcome in _run_on_ray(ray_address, [str(f) for f in todo], runner_config, rrd):
+            collect(outcome)
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(_run_one, str(f), runner_config, str(rrd_dir) if rrd_dir else None): f for f in todo}
-            for fut in as_completed(futures):
-                eid, recs, expl, wall = fut.result()  # a failed episode raises here, after the others' results are kept
-                _append_jsonl(jsonl, recs)
-                records += recs
-                explorations[eid] = expl
-                progress(f"{eid}: {sum(r['success'] for r in recs):.0f}/{len(recs)} found ({wall:.0f} s)")
+        # One fresh process per episode, whatever the worker count: OMPL's RNG is process-wide and
+        # seeded once, so sharing a process between episodes would make results depend on order.
+        with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1) as pool:
+            futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None) for f in todo]
+            try:
+                for fut in as_completed(futures):
+                    collect(fut.result())
+            except BaseException:
+                for fut in futures:
+                    fut.cancel()
+                raise
     records.sort(key=lambda r: (r["episode"], r["query_index"]))
     summary = summarise(records)
     summary["wall_s"] = round(time.perf_counter() - wall0, 1)

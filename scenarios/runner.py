@@ -35,15 +35,16 @@ from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
 from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets
 from scenarios.reference_images import render_reference
-from scenarios.session import KeyframePolicy, RobotSession
+from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
 from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
 @dataclass(frozen=True)
 class RunnerConfig:
     control_period_s: float = 0.05  # 20 Hz control, as the follower was tuned
-    # Deterministic: the memory thread processes every keyframe in order inside submit(), so the
-    # same scenario gives the same per-query results on any machine load and worker count.
+    # Deterministic: the memory thread processes every keyframe in order inside submit() and the
+    # planner stops by iteration counts, so the same scenario gives the same per-query results on
+    # any machine load and worker count.
     deterministic: bool = True
     keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
@@ -134,7 +135,8 @@ class EpisodeRunner:
         text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
         memory = Memory(cfg.memory, cfg.perception.feature_dim)
         fine = FineSearch.from_config(cfg, pipeline)
-        session = RobotSession(rig, control_period_s=self.config.control_period_s, keyframes=self.config.keyframes)
+        session = RobotSession(rig, navigator_config_for(rig.config, deterministic=self.config.deterministic),
+                               control_period_s=self.config.control_period_s, keyframes=self.config.keyframes)
         self.apt, self.session, self.fine, self.cfg, self.memory = apt, session, fine, cfg, memory
         self.moved: set[str] = set()  # objects moved / added after exploration
         self.removed: set[str] = set()

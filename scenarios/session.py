@@ -28,12 +28,14 @@ class KeyframePolicy:
     max_interval_s: float = 3.0  # refresh what the robot is looking at even when it stands still
 
 
-def navigator_config_for(rig_cfg) -> NavigatorConfig:
-    """Navigation limits derived from the robot's geometry, so the two never disagree."""
+def navigator_config_for(rig_cfg, deterministic: bool = False) -> NavigatorConfig:
+    """Navigation limits derived from the robot's geometry and sensors, so the two never disagree."""
     base = rig_cfg.base
     occ = OccupancyConfig(robot_radius_m=base.base_radius, low_obstacle_z_max_m=base.camera_xyz[2] + 0.1,
-                          clear_on_no_return=False, max_ray_range_m=min(8.0, rig_cfg.lidar.max_range))
+                          clear_on_no_return=False, max_ray_range_m=min(8.0, rig_cfg.lidar.max_range),
+                          depth_noise_k=rig_cfg.camera.depth_noise_k)
     nav = NavigatorConfig(occupancy=occ)
+    nav = replace(nav, planner=replace(nav.planner, deterministic=deterministic))
     return replace(nav, follower=replace(nav.follower, v_max=min(0.5, base.max_linear_velocity),
                                          w_max=min(1.5, base.max_angular_velocity)))
 

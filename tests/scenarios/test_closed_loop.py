@@ -66,3 +66,24 @@ def test_missing_event_object_is_a_clear_error(tmp_path):
     path.write_text(yaml.safe_dump(bad))
     with pytest.raises(ScenarioError, match=r"events\[0\].object: no object 'unicorn_09'"):
         evaluate([path], tmp_path / "out")
+
+
+def test_worker_count_does_not_change_results(tmp_path):
+    """Two short episodes with one and with two workers: identical per-query results."""
+    import yaml
+
+    files = []
+    for seed in (3, 5):
+        data = dict(TINY, name=f"w{seed}", world={"seed": seed, "template": "studio", "n_objects": 25},
+                    explore={"mode": "waypoints", "waypoints": [[-1.5, 0.0]], "time_limit_s": 15.0},
+                    queries=[{"text": "book", "target": {"category": "book"}, "time_limit_s": 8.0}], events=[])
+        path = tmp_path / f"w{seed}.yaml"
+        path.write_text(yaml.safe_dump(data))
+        files.append(path)
+    speed_fields = {"perception_fps"}  # wall-clock speed, not a result
+
+    def results(workers):
+        out = evaluate(files, tmp_path / f"out{workers}", workers=workers)
+        return [{k: v for k, v in r.items() if k not in speed_fields} for r in out.records]
+
+    assert results(1) == results(2)
