@@ -7,9 +7,10 @@ instance image is used for scoring only; the pipeline sees RGB-D + pose.
 
 Retrieval, per frame and per visible target object: the frame's masks are ranked by
 <f(mask), t(query)>; a rank is a hit when that mask covers >= 0.5 of the area of an object that
-answers the query (same category and colour for "a {colour} {category}"; same category for a
-paraphrase; same category and variant for a reference image), and >= 0.5 of the mask lies on
-that object (so a mask of the whole table with the mug on it is not a hit).
+answers the query (the issue's definition; same category and colour for "a {colour} {category}",
+same category for a paraphrase, same category and variant for a reference image). The `*_strict`
+figures also need >= 0.5 of the mask to lie on that object (a mask of the whole table with the
+mug on it is then no hit).
 """
 from __future__ import annotations
 
@@ -35,6 +36,9 @@ TARGETS = {"top1": 0.70, "top3": 0.90, "paraphrase_top1": 0.60, "image_top1": 0.
 @dataclass(frozen=True)
 class BenchConfig:
     n_apartments: int = 4
+    # Index of the first benchmark seed used. The reported figures use 0 (seeds 0-3); tuning
+    # thresholds uses a later, disjoint block (e.g. 4) so the reported seeds stay unseen.
+    first_seed: int = 0
     views_per_apartment: int = 12
     targeted_fraction: float = 0.75
     min_target_px: int = 100  # targets smaller than a 10x10 patch are not asked for
@@ -50,11 +54,18 @@ class BenchFrame:
     boxes: dict[int, tuple[int, int, int, int]]
 
 
+def bench_seeds(cfg: BenchConfig) -> list[int]:
+    seeds = list(BENCH_SEEDS[cfg.first_seed: cfg.first_seed + cfg.n_apartments])
+    if len(seeds) < cfg.n_apartments:
+        raise ValueError(f"only {len(BENCH_SEEDS)} benchmark seeds exist; asked for {cfg.n_apartments} from index {cfg.first_seed}")
+    return seeds
+
+
 def render_bench_frames(cfg: BenchConfig) -> list[list[BenchFrame]]:
     """Frames grouped by apartment (reference-image queries take their crop from another frame)."""
     groups = []
     view_cfg = ViewConfig()
-    for seed in BENCH_SEEDS[: cfg.n_apartments]:
+    for seed in bench_seeds(cfg):
         rng = np.random.default_rng([seed, 31])
         with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
             add_novel_mesh_objects(apt)
@@ -92,30 +103,48 @@ def average_precision(scored: list[tuple[float, bool]], n_gt: int) -> float:
     return float(np.mean([precision[i] if i < len(precision) else 0.0 for i in idx]))
 
 
-def _hits(masks: np.ndarray, order: np.ndarray, answers: list[np.ndarray], k: int) -> bool:
-    for i in order[:k]:
-        m = masks[i]
-        area = m.sum()
-        for a in answers:
-            inter = np.count_nonzero(m & a)
-            if inter >= COVER * a.sum() and inter >= COVER * area:
-                return True
-    return False
+def _covers(mask: np.ndarray, answer: np.ndarray, strict: bool) -> bool:
+    inter = np.count_nonzero(mask & answer)
+    return inter >= COVER * np.count_nonzero(answer) and (not strict or inter >= COVER * np.count_nonzero(mask))
 
 
-def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None) -> dict:
+def _hits(masks: np.ndarray, order: np.ndarray, answers: list[np.ndarray], k: int, strict: bool = False) -> bool:
+    """The issue's hit: one of the top-k masks covers >= 0.5 of an answer's area. Strict also
+    needs >= 0.5 of the mask on that answer (a whole table with the mug on it is no hit)."""
+    return any(_covers(masks[i], a, strict) for i in order[:k] for a in answers)
+
+
+RETRIEVAL_KEYS = ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1",
+                  "top1_strict", "top3_strict", "paraphrase_top1_strict", "image_top1_strict", "novel_mesh_top1_strict")
+
+
+def _article(word: str) -> str:
+    return "an" if word[0] in "aeiou" else "a"
+
+
+def check_paraphrases_held_out() -> None:
     training = {t.text for t in training_texts()}
     leaked = [p for ps in PARAPHRASES.values() for p in ps if p in training]
     if leaked:
         raise RuntimeError(f"paraphrase queries coincide with training texts: {leaked}")
+
+
+def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, groups=None) -> dict:
+    check_paraphrases_held_out()
     t0 = time.perf_counter()
-    groups = render_bench_frames(cfg)
+    groups = render_bench_frames(cfg) if groups is None else groups
     render_s = time.perf_counter() - t0
     pipeline = PerceptionPipeline.from_config(cfg.perception)
     text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
     scored: list[tuple[float, bool]] = []
     n_gt = 0
-    hits = {k: [] for k in ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1")}
+    hits: dict[str, list[bool]] = {k: [] for k in RETRIEVAL_KEYS}
+
+    def record(key: str, masks: np.ndarray, scores: np.ndarray | None, answers: list[np.ndarray], k: int = 1) -> None:
+        order = np.argsort(-scores, kind="stable") if scores is not None else np.zeros(0, int)
+        for strict, name in ((False, key), (True, f"{key}_strict")):
+            hits[name].append(_hits(masks, order, answers, k, strict))
+
     pipeline_s, n_frames, n_masks = 0.0, 0, 0
     for g, frames in enumerate(groups):
         for f_idx, fr in enumerate(frames):
@@ -139,40 +168,35 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None) 
                     scored.append((float(result.scores[i]), bool(ok)))
             else:
                 scored.extend((float(s), False) for s in result.scores)
-            if not len(result.masks):
-                for body, (cat, colour, variant) in fr.objects.items():
-                    if fr.areas[body] >= cfg.min_target_px:
-                        novel = (cat, variant) in NOVEL_MESH_VARIANTS
-                        for key in (("novel_mesh_top1",) if novel else ("top1", "top3", "paraphrase_top1", "image_top1")):
-                            hits[key].append(False)
-                continue
+            has_masks = len(result.masks) > 0
             for body, (cat, colour, variant) in fr.objects.items():
                 if fr.areas[body] < cfg.min_target_px:
                     continue
                 same = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and k == colour]
-                query = text_encoder.encode_texts([f"{'an' if colour[0] in 'aeiou' else 'a'} {colour} {cat}"])[0]
-                order = np.argsort(-(result.features @ query), kind="stable")
+                query = text_encoder.encode_texts([f"{_article(colour)} {colour} {cat}"])[0]
+                sims = result.features @ query if has_masks else None
                 if (cat, variant) in NOVEL_MESH_VARIANTS:
-                    hits["novel_mesh_top1"].append(_hits(result.masks, order, same, 1))
+                    record("novel_mesh_top1", result.masks, sims, same)
                     continue
-                hits["top1"].append(_hits(result.masks, order, same, 1))
-                hits["top3"].append(_hits(result.masks, order, same, 3))
+                record("top1", result.masks, sims, same)
+                record("top3", result.masks, sims, same, k=3)
                 same_cat = [gt[b] for b, (c, _, _) in fr.objects.items() if c == cat]
                 phrases = PARAPHRASES[cat]
                 phrase = phrases[(g + f_idx + body) % len(phrases)]
                 pq = text_encoder.encode_texts([phrase])[0]
-                hits["paraphrase_top1"].append(_hits(result.masks, np.argsort(-(result.features @ pq), kind="stable"), same_cat, 1))
+                record("paraphrase_top1", result.masks, result.features @ pq if has_masks else None, same_cat)
                 ref = _reference_crop(frames, f_idx, body)
                 if ref is not None:
                     iq = pipeline.image_encoder.encode_images([ref])[0]
                     same_look = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and v == variant]
-                    hits["image_top1"].append(_hits(result.masks, np.argsort(-(result.features @ iq), kind="stable"), same_look, 1))
+                    record("image_top1", result.masks, result.features @ iq if has_masks else None, same_look)
         log(f"apartment {g + 1}/{len(groups)} done")
     out = {name: round(float(np.mean(v)), 4) if v else float("nan") for name, v in hits.items()}
     out["ap50"] = round(average_precision(scored, n_gt), 4)
     out["fps"] = round(n_frames / pipeline_s, 2) if pipeline_s else float("nan")
     out.update({"frames": n_frames, "gt_instances": n_gt, "masks_per_frame": round(n_masks / max(1, n_frames), 2),
-                "queries": {k: len(v) for k, v in hits.items()}, "seeds": list(BENCH_SEEDS[: cfg.n_apartments]),
+                "queries": {k: len(v) for k, v in hits.items() if not k.endswith("_strict")},
+                "seeds": bench_seeds(cfg),
                 "render_s": round(render_s, 1), "targets": TARGETS,
                 "passed": {k: bool(out[k] >= v) for k, v in TARGETS.items() if out.get(k) == out.get(k)}})
     return out

@@ -26,7 +26,7 @@ from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
 from robot_sim.world.assets import CATEGORIES, COLOURS
 
-DATA_VERSION = 1
+DATA_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -47,32 +47,57 @@ class TrainConfig:
 
 
 def _data_key(cfg: TrainConfig) -> str:
+    """Identifies the rendered crops; the crop size only enters the feature cache's key, so a
+    new input size re-runs the backbone on the stored crops instead of re-rendering."""
     payload = json.dumps({"v": DATA_VERSION, "train": TRAIN_SEEDS[: cfg.n_train_apartments],
                           "val": VALIDATION_SEEDS[: cfg.n_val_apartments], "data": asdict(cfg.data),
-                          "crop": cfg.crop_size_px, "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
+                          "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-def build_features(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
-    """Render crops and extract backbone features, or load them from the cache."""
-    path = cache_dir / f"encoder-data-{_data_key(cfg)}.npz"
+LABEL_ARRAYS = ("category", "colour", "variant", "split", "seed")
+
+
+def build_crops(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
+    """Render labelled crops, or load them from the cache. Crops are stored raw (their own
+    sizes, concatenated) so that any input size can be tried without rendering again."""
+    path = cache_dir / f"encoder-crops-{_data_key(cfg)}.npz"
     if path.is_file():
-        log(f"cached features {path}")
-        return load_npz(path, ("features", "category", "colour", "split", "seed"), "feature cache")
-    backbone = EfficientNetBackbone(cfg.crop_size_px)
+        log(f"cached crops {path}")
+        return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
     t0 = time.perf_counter()
     seeds = [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
-    feats = []
-    done = 0
     for i, (seed, training) in enumerate(seeds):
         crops_from_apartment(seed, cfg.data, crops, training)
-        feats.append(backbone.features(crops.crops[done:]))
-        done = len(crops)
-        log(f"apartment {i + 1}/{len(seeds)} (seed {seed}): {done} crops, {time.perf_counter() - t0:.0f} s")
-    arrays = {"features": np.concatenate(feats).astype(np.float16),
+        log(f"apartment {i + 1}/{len(seeds)} (seed {seed}): {len(crops)} crops, {time.perf_counter() - t0:.0f} s")
+    arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),
+              "shapes": np.array([c.shape[:2] for c in crops.crops], np.int32),
               "category": np.array(crops.category), "colour": np.array([c or "" for c in crops.colour]),
               "variant": np.array(crops.variant), "split": np.array(crops.split, np.int8), "seed": np.array(crops.seed, np.int32)}
+    save_npz(path, arrays)
+    return arrays
+
+
+def unpack_crops(pixels: np.ndarray, shapes: np.ndarray) -> list[np.ndarray]:
+    ends = np.cumsum(shapes[:, 0].astype(np.int64) * shapes[:, 1] * 3)
+    starts = np.concatenate([[0], ends[:-1]])
+    return [pixels[a:b].reshape(int(h), int(w), 3) for a, b, (h, w) in zip(starts, ends, shapes)]
+
+
+def build_features(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
+    """Backbone features of the cached crops at cfg.crop_size_px, cached per input size."""
+    path = cache_dir / f"encoder-features-{_data_key(cfg)}-{cfg.crop_size_px}px.npz"
+    if path.is_file():
+        log(f"cached features {path}")
+        return load_npz(path, ("features", *LABEL_ARRAYS), "feature cache")
+    data = build_crops(cfg, cache_dir, log)
+    crops = unpack_crops(data["pixels"], data["shapes"])
+    t0 = time.perf_counter()
+    log(f"backbone features of {len(crops)} crops at {cfg.crop_size_px} px")
+    features = EfficientNetBackbone(cfg.crop_size_px).features(crops)
+    log(f"features done in {time.perf_counter() - t0:.0f} s")
+    arrays = {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}}
     save_npz(path, arrays)
     return arrays
 

@@ -32,6 +32,12 @@ DEPTH_EDGE_ABS_M = 0.02
 # Object faces are smaller at the distances the robot sees them from.
 PLANE_MIN_FRACTION = 0.012
 PLANE_TOL_M = 0.015
+# ... and >= 0.06 m^2 on its surface: furniture tops and sides, walls, floors. Object faces
+# (a mug, a lamp shade, a cushion side) are smaller, however close they are.
+PLANE_MIN_AREA_M2 = 0.06
+PLANE_WHOLE_AREA_M2 = 0.25
+PLANE_PIECE_AREA_M2 = 0.01
+MIN_SLANT_COS = 0.25  # grazing views: cap the per-pixel area stretch at 4x
 UP_COS = 0.9  # normals within ~25 deg of up are horizontal surfaces
 VERTICAL_SIN = 0.25
 AZIMUTH_BINS = 36
@@ -45,6 +51,12 @@ BORDER_PX = 2
 # Islands filling less than this share of their box are furniture frames joined to the objects
 # they hold (a bookshelf and its cans); proposing them would swallow those objects.
 MIN_ISLAND_FILL = 0.35
+# Half the thickness of the structures cut away from frame-like islands: a table's edge, legs
+# and shelf boards are 3-6 px wide at the distances the robot sees them from.
+THIN_PX = 3
+CUT_THIN = False
+OBJECT_MAX_EXTENT_M = 0.7
+OBJECT_MIN_EXTENT_M = 0.03
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
 
 
@@ -57,6 +69,7 @@ class FrameGeometry:
     islands: np.ndarray  # (H, W) int32 labels of connected non-plane regions (0 = none)
     island_stats: np.ndarray  # cv2 stats per label
     depth: np.ndarray
+    world: np.ndarray | None = None  # (H, W, 3) world points (NaN where invalid)
 
     @property
     def empty(self) -> bool:
@@ -105,7 +118,25 @@ def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
     n[flip] *= -1
     ok = valid & np.isfinite(n).all(-1) & (norm[..., 0] > 0)
     n[~ok] = 0.0
-    return world, n, ok
+    # Metric area each pixel covers on its surface: z^2 / (fx fy), stretched by the viewing slant.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slant = np.abs(np.sum(n * to_cam, axis=-1)) / np.linalg.norm(to_cam, axis=-1)
+    pixel_area = np.where(ok, z * z / (K[0, 0] * K[1, 1]) / np.maximum(slant, MIN_SLANT_COS), 0.0).astype(np.float32)
+    return world, n, ok, pixel_area
+
+
+def _large_parts(on: np.ndarray, pixel_area: np.ndarray, min_area_m2: float) -> np.ndarray:
+    """The connected parts of a plane hypothesis that are large in metres, not only in pixels:
+    a lamp shade or a laptop lid close to the camera fills many pixels but is no wall or table."""
+    count, labels = cv2.connectedComponents(on.astype(np.uint8), connectivity=4)
+    if count <= 1:
+        return on
+    area = np.bincount(labels.ravel(), weights=pixel_area.ravel(), minlength=count)
+    # A large plane seen in pieces (a shelf's back panel between its boards): every piece of it
+    # that is not tiny belongs to it.
+    keep = (area >= min_area_m2) | ((area[1:].sum() >= PLANE_WHOLE_AREA_M2) & (area >= PLANE_PIECE_AREA_M2))
+    keep[0] = False
+    return keep[labels]
 
 
 def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
@@ -140,14 +171,16 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     plane = np.zeros((h, w), bool)
     raised = np.zeros((h, w), bool)
     edges = _depth_edges(depth)
+    world = None
     if valid.sum() >= min_area:
-        world, n, ok = _world_points_and_normals(frame, valid)
+        world, n, ok, pixel_area = _world_points_and_normals(frame, valid)
         min_count = int(PLANE_MIN_FRACTION * h * w)
         up = ok & (n[..., 2] > UP_COS)
         heights = world[..., 2]
         for z0 in _peaks(heights[up], 0.01, min_count):
             on = up & (np.abs(heights - z0) < PLANE_TOL_M)
             if on.sum() >= min_count:
+                on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
                 plane |= on
                 if z0 > RAISED_PLANE_M:
                     raised |= on
@@ -163,7 +196,7 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
             for d0 in _peaks(offsets[near], 0.02, min_count):
                 on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
                 if on.sum() >= min_count:
-                    plane |= on
+                    plane |= _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
     # Plane masks are ragged at their borders (normals blur across edges): close small holes.
     plane = cv2.morphologyEx(plane.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool) & valid
     objects = valid & ~plane & ~edges
@@ -171,8 +204,41 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     objects[:BORDER_PX, :] = objects[-BORDER_PX:, :] = False
     objects[:, :BORDER_PX] = objects[:, -BORDER_PX:] = False
     objects = cv2.morphologyEx(objects.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    if CUT_THIN:
+        objects = _cut_thin_structures(objects, min_area)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
-    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth)
+    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth, world)
+
+
+def _cut_thin_structures(objects: np.ndarray, min_area: int) -> np.ndarray:
+    """Split frame-like islands (a table's front edge and legs with the things standing on it, a
+    shelf's boards with its cans) into their thick parts: pixels within THIN_PX of the island's
+    border are dropped, each remaining core grows back by THIN_PX inside the island. Structures
+    thinner than 2 * THIN_PX vanish, objects keep their outline."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
+    out = objects.astype(bool)
+    h, w = objects.shape
+    for label in range(1, count):
+        x, y, bw, bh, area = (int(v) for v in stats[label])
+        if area < min_area or (area >= MIN_ISLAND_FILL * bw * bh and area <= MAX_OBJECT_FRACTION * h * w):
+            continue
+        x0, y0, x1, y1 = max(0, x - 1), max(0, y - 1), min(w, x + bw + 1), min(h, y + bh + 1)
+        island = (labels[y0:y1, x0:x1] == label).astype(np.uint8)
+        core = (cv2.distanceTransform(island, cv2.DIST_L2, 3) > THIN_PX).astype(np.uint8)
+        grown = cv2.dilate(core, np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8)) & island
+        # Cores that touch after growing stay one part; thin links between them are cut.
+        n_parts, parts = cv2.connectedComponents(core, connectivity=8)
+        if n_parts <= 2:
+            continue  # one thick part: nothing to split
+        region = out[y0:y1, x0:x1]
+        region[island.astype(bool)] = False
+        region |= grown.astype(bool)
+        # Keep the grown cores apart: a pixel claimed by two cores is a seam, not an object.
+        owner = cv2.dilate(parts.astype(np.float32), np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8))
+        owner_min = -cv2.dilate(-np.where(parts > 0, parts, n_parts + 1).astype(np.float32),
+                                np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8))
+        region &= ~((owner != owner_min) & grown.astype(bool))
+    return out.astype(np.uint8)
 
 
 class _GeometryCache:
@@ -205,6 +271,27 @@ def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -
     return float(score * (0.6 if touches_border else 1.0))
 
 
+def size_prior(geometry: FrameGeometry, mask: np.ndarray) -> float:
+    """Household objects measure ~3-60 cm: a region whose 3-D extent (5-95 % percentiles) is
+    much larger is furniture or structure, one much smaller is a plane's ragged border. Metric
+    size needs no category list, and it is what the pixel-shape prior cannot tell apart."""
+    if geometry.world is None:
+        return 1.0
+    pts = geometry.world[mask]
+    pts = pts[np.isfinite(pts).all(1)]
+    if len(pts) < 8:
+        return 0.0
+    if len(pts) > 400:
+        pts = pts[:: len(pts) // 400]
+    lo, hi = np.percentile(pts, [5, 95], axis=0)
+    extent = float(np.linalg.norm(hi - lo))
+    if extent > OBJECT_MAX_EXTENT_M:
+        return float(max(0.05, OBJECT_MAX_EXTENT_M / extent) ** 2)
+    if extent < OBJECT_MIN_EXTENT_M:
+        return float(extent / OBJECT_MIN_EXTENT_M)
+    return 1.0
+
+
 def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
     h, w = shape
     boxes, scores = [], []
@@ -216,7 +303,7 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
             continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
         border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
         boxes.append([x, y, x + bw, y + bh])
-        scores.append(objectness(area, bw, bh, border))
+        scores.append(objectness(area, bw, bh, border) * size_prior(geometry, geometry.islands == label))
     return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
 
 
@@ -310,7 +397,7 @@ class ColourGeometricSegmenter:
                     continue
                 border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
                 masks.append(comp == label)
-                scores.append(0.5 * objectness(area, bw, bh, border))
+                scores.append(0.5 * objectness(area, bw, bh, border) * size_prior(geometry, comp == label))
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))
