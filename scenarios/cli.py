@@ -18,8 +18,15 @@ from navigation.errors import NavigationError
 from robot_sim.errors import SimError
 from scenarios.errors import ScenarioError
 
-# Module names under scenarios.commands, in the order `--help` lists them.
-COMMAND_MODULES = ["world", "demo", "bench", "train_encoder"]
+
+def command_modules() -> list[str]:
+    """Every public module in scenarios.commands is a subcommand (no list to edit, no merge conflicts)."""
+    import pkgutil
+
+    import scenarios.commands
+
+    return sorted(m.name for m in pkgutil.iter_modules(scenarios.commands.__path__) if not m.name.startswith("_"))
+
 
 USER_ERRORS = (SimError, FalhError, NavigationError, ScenarioError, FileNotFoundError)
 
@@ -35,7 +42,7 @@ class OneLineParser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = OneLineParser(prog="falh-sim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
-    for name in COMMAND_MODULES:
+    for name in command_modules():
         module = importlib.import_module(f"scenarios.commands.{name}")
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)

@@ -182,7 +182,10 @@ class Apartment:
     def _build_static(self, rng: np.random.Generator) -> None:
         c = self.client
         plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c)
-        self._static.add(p.createMultiBody(0, plane, -1, [0, 0, 0], physicsClientId=c))
+        ground = p.createMultiBody(0, plane, -1, [0, 0, 0], physicsClientId=c)
+        # TinyRenderer draws collision-only planes anyway: hide it (speckles through floors, +25 % render time).
+        p.changeVisualShape(ground, -1, rgbaColor=[1, 1, 1, 0], physicsClientId=c)
+        self._static.add(ground)
         wall_colours = rng.permutation(len(WALL_PALETTE))
         for i, room in enumerate(self.rooms):
             o = room.outer
@@ -271,6 +274,8 @@ class Apartment:
             pos = [cx - centre_offset[0], cy - centre_offset[1], support.z - (lo[2] - probe[2]) + 0.002]
             p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
             p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=c)
+            # A sleeping body that is teleported stays asleep (hovering) unless woken.
+            p.changeDynamics(body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=c)
             return fp
         return None
 
@@ -400,7 +405,12 @@ class Apartment:
         else:
             candidates = [s for s in self._compatible_supports(pl.category, None, exclude=pl.support.id)
                           if s.furniture_id is None or s.furniture_id != pl.support.furniture_id]
-            candidates = [candidates[int(k)] for k in rng.permutation(len(candidates))]
+            shuffled = [candidates[int(k)] for k in rng.permutation(len(candidates))]
+            # Mostly where such things belong (people put mugs back in kitchens), sometimes anywhere.
+            plausible = {r.name for r in self.rooms if any(k in pl.category.rooms for k in ROOM_OBJECT_KINDS.get(r.kind, (r.kind,)))}
+            if rng.random() < 0.7:
+                shuffled.sort(key=lambda s: s.room not in plausible)
+            candidates = shuffled
         for support in candidates:
             fp = self._try_place(pl.body, pl.category, support, rng, exclude=object_id)
             if fp is None:
@@ -414,6 +424,7 @@ class Apartment:
             self._placed[object_id] = pl
         p.resetBasePositionAndOrientation(pl.body, old_pos, old_orn, physicsClientId=self.client)
         p.resetBaseVelocity(pl.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        p.changeDynamics(pl.body, -1, activationState=p.ACTIVATION_STATE_WAKE_UP, physicsClientId=self.client)
         self._placed[object_id] = pl
         self._settle()
         self._refresh_all()

@@ -19,6 +19,8 @@ HELP = "run a benchmark (memory, ...) and report its figures"
 class Bench:
     help: str
     run: Callable[[argparse.Namespace], dict]
+    # options only this bench reads (prefix them with the bench name to keep them apart)
+    add_arguments: Callable[[argparse.ArgumentParser], None] | None = None
 
 
 def _memory(args: argparse.Namespace) -> dict:
@@ -28,6 +30,18 @@ def _memory(args: argparse.Namespace) -> dict:
     result = memory_bench(seed=args.seed, config=preset(args.preset))
     result["preset"] = args.preset
     return result
+
+
+def _planner(args: argparse.Namespace) -> dict:
+    from scenarios.planner_bench import run_planner_bench
+
+    return run_planner_bench(args)
+
+
+def _planner_arguments(parser: argparse.ArgumentParser) -> None:
+    from scenarios.planner_bench import add_planner_arguments
+
+    add_planner_arguments(parser)
 
 
 def _perception_config(args: argparse.Namespace):
@@ -57,6 +71,8 @@ def _perception(args: argparse.Namespace) -> dict:
 
 BENCHES: dict[str, Bench] = {
     "memory": Bench("FALH grid memory: MB per 20 m^2, query / visit-order latency, thread ingest rate", _memory),
+    "planner": Bench("OMPL planning on seeded apartments: plan ms p50/p95, success on reachable pairs, length "
+                     "vs grid shortest path, unreachable pairs", _planner, _planner_arguments),
     "retrieval": Bench("held-out renders: ap50, text top1/top3, paraphrase, image and novel-mesh top1, fps "
                        "(preset 'default' means the embedded models)", _retrieval),
     "perception": Bench("masks + encoding per 424x240 frame: fps, ms_per_frame, masks_per_frame", _perception),
@@ -69,6 +85,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     parser.add_argument("--seed", type=non_negative_int, default=0, help="seed of the synthetic data")
     parser.add_argument("--preset", default="default", help="FALH config preset (memory bench)")
+    for bench in BENCHES.values():
+        if bench.add_arguments is not None:
+            bench.add_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> dict:

@@ -10,11 +10,11 @@ from scenarios.commands import bench
 @pytest.fixture
 def only_bench(monkeypatch):
     # Build the CLI from the bench module alone, so this test does not depend on other commands.
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ["bench"])
+    monkeypatch.setattr(cli, "command_modules", lambda: ["bench"])
 
 
 def test_bench_is_a_registered_command():
-    assert "bench" in cli.COMMAND_MODULES
+    assert "bench" in cli.command_modules()
     assert bench.NAME == "bench" and "memory" in bench.BENCHES
 
 
@@ -30,4 +30,4 @@ def test_unknown_bench_and_unknown_preset_are_one_line_errors(only_bench, capsys
     assert info.value.code == 2 and "invalid choice" in capsys.readouterr().err
     assert cli.main(["bench", "memory", "--preset", "nope"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "valid presets: default, fast, paper" in err
+    assert len(err.splitlines()) == 1 and "unknown FALH preset 'nope'; valid presets: default," in err
