@@ -21,18 +21,18 @@ def _check(condition: bool, name: str, message: str) -> None:
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    # Backend names (see falh.perception registries). Until issue 5 registers the learned models
-    # (prompt-free detector, box-guided SAM, FastSAM-like segmenter, CLIP-like encoders), the only
-    # backends are the deterministic test doubles, so they are the defaults; issue 5 replaces
-    # these five names and nothing else.
-    box_proposer: str = "test-component-boxes"
-    box_segmenter: str = "test-box-fill"
-    full_segmenter: str = "test-connected-components"
-    image_encoder: str = "test-color-encoder"
-    text_encoder: str = "test-color-text-encoder"
-    detector: str = "test-color-detector"
-    # 384 = output width of the small CLIP/SigLIP-class encoders issue 5 targets; the memory
-    # budget (bench) is sized for it.
+    # Backend names (see falh.perception registries). The defaults are the offline embedded
+    # models (falh/models, docs/models.md): RGB-D geometric masks, EfficientNet-Lite0 + trained
+    # head image encoder, MiniLM text encoder, encoder-scored detection. The deterministic test
+    # doubles ("test-*") are only for unit tests, through the "test-doubles" preset.
+    box_proposer: str = "rgbd-islands"
+    box_segmenter: str = "depth-box-refine"
+    full_segmenter: str = "rgbd-colour-geometric"
+    image_encoder: str = "effnet-lite0-minilm"
+    text_encoder: str = "minilm-l6"
+    detector: str = "encoder-scored"
+    # 384 = output width of the default encoders (MiniLM space) and of small CLIP/SigLIP-class
+    # models; the memory budget (bench) is sized for it.
     feature_dim: int = 384
     # Equation (1) merge. IoU 0.5: the reference's duplicate threshold; a full-image mask
     # overlapping a kept mask by half is the same object seen by two proposers.
@@ -145,15 +145,18 @@ class FalhConfig:
     fine_search: FineSearchConfig = field(default_factory=FineSearchConfig)
 
 
-# The offline embedded models (falh/models, docs/models.md): MiniLM text, EfficientNet-Lite0 +
-# trained head image encoder, RGB-D geometric masks, encoder-scored detection.
-EMBEDDED_PERCEPTION = PerceptionConfig(
-    box_proposer="rgbd-islands", box_segmenter="depth-box-refine", full_segmenter="rgbd-colour-geometric",
-    image_encoder="effnet-lite0-minilm", text_encoder="minilm-l6", detector="encoder-scored")
+# The offline embedded models: the defaults, under their own name too.
+EMBEDDED_PERCEPTION = PerceptionConfig()
+# Deterministic flat-colour test doubles (falh/perception/doubles.py): known right answers for
+# unit tests, never a reported pipeline.
+TEST_DOUBLES_PERCEPTION = PerceptionConfig(
+    box_proposer="test-component-boxes", box_segmenter="test-box-fill", full_segmenter="test-connected-components",
+    image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector")
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
     "embedded": FalhConfig(perception=EMBEDDED_PERCEPTION),
+    "test-doubles": FalhConfig(perception=TEST_DOUBLES_PERCEPTION),
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.

@@ -44,6 +44,10 @@ class TrainConfig:
     input_dropout: float = 0.2
     temperature: float = 0.05
     text_to_image_weight: float = 1.0
+    text_pool: int = 1024  # random negative texts per step (besides each crop's positive)
+    # One intra-op thread: the head is small, a second thread on a shared 2-core machine makes a
+    # step 2x slower, and one thread makes the float summation order (so the weights) reproducible.
+    threads: int = 1
 
 
 def _data_key(cfg: TrainConfig) -> str:
@@ -148,19 +152,25 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
     steps_per_epoch = max(1, len(x_all) // cfg.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
     neg_inf = torch.tensor(-1e9)
+    n_texts = len(text_emb)
+    torch.set_num_threads(cfg.threads)
     for epoch in range(cfg.epochs):
         order = torch.from_numpy(rng.permutation(len(x_all)))
         total = 0.0
         for k in range(steps_per_epoch):
             idx = order[k * cfg.batch:(k + 1) * cfg.batch]
             z = torch.nn.functional.normalize(head(x_all[idx]), dim=1)
-            logits = z @ t_emb.T / cfg.temperature
-            p = pos_t[lab_t[idx]]
+            p_all = pos_t[lab_t[idx]]
+            # One positive text per crop, plus a random share of all texts as negatives: the
+            # full 4k-text softmax costs 4x more per step for the same ranking signal.
+            choice = torch.multinomial(p_all.float(), 1).squeeze(1)
+            pool = torch.unique(torch.cat([choice, torch.from_numpy(rng.choice(n_texts, cfg.text_pool, replace=False))]))
+            logits = z @ t_emb[pool].T / cfg.temperature
+            p = p_all[:, pool]
             loss_i2t = (torch.logsumexp(logits, 1) - torch.logsumexp(torch.where(p, logits, neg_inf), 1)).mean()
-            # text -> image: one positive text per crop, ranked against every crop in the batch.
-            choice = torch.multinomial(p.float(), 1).squeeze(1)
-            t2i = logits[:, choice].T  # [text_k, crop_j]
-            p2 = p[:, choice].T
+            # text -> image: each crop's chosen positive text, ranked against every crop in the batch.
+            t2i = (z @ t_emb[choice].T / cfg.temperature).T  # [text_k, crop_j]
+            p2 = p_all[:, choice].T
             loss_t2i = (torch.logsumexp(t2i, 1) - torch.logsumexp(torch.where(p2, t2i, neg_inf), 1)).mean()
             loss = loss_i2t + cfg.text_to_image_weight * loss_t2i
             opt.zero_grad()

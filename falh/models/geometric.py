@@ -37,7 +37,8 @@ PLANE_TOL_M = 0.015
 PLANE_MIN_AREA_M2 = 0.06
 PLANE_WHOLE_AREA_M2 = 0.25
 PLANE_PIECE_AREA_M2 = 0.01
-MIN_SLANT_COS = 0.25  # grazing views: cap the per-pixel area stretch at 4x
+MIN_SLANT_COS = 0.25
+PLANE_STRIDE = 2  # grazing views: cap the per-pixel area stretch at 4x
 UP_COS = 0.9  # normals within ~25 deg of up are horizontal surfaces
 VERTICAL_SIN = 0.25
 AZIMUTH_BINS = 36
@@ -96,33 +97,39 @@ def _depth_edges(depth: np.ndarray) -> np.ndarray:
 
 
 def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
+    """World points, camera-facing unit normals, their validity and each pixel's metric area.
+    Component-wise (one contiguous (H, W) plane per coordinate): ~3x faster than (H, W, 3) ops."""
     h, w = frame.shape
     K = frame.K
-    us, vs = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     z = np.where(valid, frame.depth, np.nan).astype(np.float32)
-    cam = np.stack([(us - K[0, 2]) / K[0, 0] * z, (vs - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    xc = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None, :] * z
+    yc = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None] * z
     R = frame.T_world_cam[:3, :3].astype(np.float32)
-    world = cam @ R.T + frame.T_world_cam[:3, 3].astype(np.float32)
+    t = frame.T_world_cam[:3, 3].astype(np.float32)
+    p = [R[i, 0] * xc + R[i, 1] * yc + R[i, 2] * z + t[i] for i in range(3)]
     # Normals from 2-pixel central differences: less noise than 1-pixel ones, still sharp edges.
-    dx = np.zeros_like(world)
-    dy = np.zeros_like(world)
-    dx[:, 2:-2] = world[:, 4:] - world[:, :-4]
-    dy[2:-2, :] = world[4:, :] - world[:-4, :]
-    n = np.cross(dx, dy)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    dx, dy = [], []
+    for c in p:
+        ddx = np.zeros_like(c)
+        ddy = np.zeros_like(c)
+        ddx[:, 2:-2] = c[:, 4:] - c[:, :-4]
+        ddy[2:-2, :] = c[4:, :] - c[:-4, :]
+        dx.append(ddx)
+        dy.append(ddy)
+    n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]]
+    norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    to_cam = [t[i] - p[i] for i in range(3)]
+    dist = np.sqrt(to_cam[0] * to_cam[0] + to_cam[1] * to_cam[1] + to_cam[2] * to_cam[2])
     with np.errstate(invalid="ignore", divide="ignore"):
-        n = n / norm
-    # Orient every normal towards the camera.
-    to_cam = frame.T_world_cam[:3, 3].astype(np.float32) - world
-    flip = np.sum(n * to_cam, axis=-1) < 0
-    n[flip] *= -1
-    ok = valid & np.isfinite(n).all(-1) & (norm[..., 0] > 0)
-    n[~ok] = 0.0
-    # Metric area each pixel covers on its surface: z^2 / (fx fy), stretched by the viewing slant.
-    with np.errstate(invalid="ignore", divide="ignore"):
-        slant = np.abs(np.sum(n * to_cam, axis=-1)) / np.linalg.norm(to_cam, axis=-1)
-    pixel_area = np.where(ok, z * z / (K[0, 0] * K[1, 1]) / np.maximum(slant, MIN_SLANT_COS), 0.0).astype(np.float32)
-    return world, n, ok, pixel_area
+        facing = (n[0] * to_cam[0] + n[1] * to_cam[1] + n[2] * to_cam[2]) / norm
+        ok = valid & np.isfinite(facing) & (norm > 0)
+        # Orient every normal towards the camera.
+        scale = np.where(ok, np.where(facing < 0, -1.0, 1.0) / norm, 0.0).astype(np.float32)
+        # Metric area each pixel covers on its surface: z^2 / (fx fy), stretched by the viewing slant.
+        slant = np.abs(facing) / dist
+    normals = np.stack([c * scale for c in n], axis=-1)
+    pixel_area = np.where(ok, z * z / np.float32(K[0, 0] * K[1, 1]) / np.maximum(slant, MIN_SLANT_COS), 0.0).astype(np.float32)
+    return np.stack(p, axis=-1), normals, ok, pixel_area
 
 
 def _large_parts(on: np.ndarray, pixel_area: np.ndarray, min_area_m2: float) -> np.ndarray:
@@ -161,6 +168,36 @@ def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
     return [lo + (b + 0.5) * bin_m for b in peaks]
 
 
+def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: np.ndarray, min_count: int):
+    """Large horizontal planes (peaks of height among up-facing pixels) and large vertical ones
+    (peaks of offset per normal azimuth), each kept where it is large in metres."""
+    plane = np.zeros(ok.shape, bool)
+    raised = np.zeros(ok.shape, bool)
+    up = ok & (n[..., 2] > UP_COS)
+    heights = world[..., 2]
+    for z0 in _peaks(heights[up], 0.01, min_count):
+        on = up & (np.abs(heights - z0) < PLANE_TOL_M)
+        if on.sum() >= min_count:
+            on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+            plane |= on
+            if z0 > RAISED_PLANE_M:
+                raised |= on
+    vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
+    azimuth = np.arctan2(n[..., 1], n[..., 0])
+    abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
+    counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
+    for b in np.flatnonzero(counts >= min_count):
+        centre = -np.pi + (b + 0.5) * 2 * np.pi / AZIMUTH_BINS
+        normal = np.array([np.cos(centre), np.sin(centre)], np.float32)
+        near = vertical & (np.cos(azimuth - centre) > np.cos(np.radians(12)))
+        offsets = world[..., 0] * normal[0] + world[..., 1] * normal[1]
+        for d0 in _peaks(offsets[near], 0.02, min_count):
+            on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
+            if on.sum() >= min_count:
+                plane |= _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+    return plane, raised
+
+
 def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     h, w = frame.shape
     depth = frame.depth
@@ -174,29 +211,13 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     world = None
     if valid.sum() >= min_area:
         world, n, ok, pixel_area = _world_points_and_normals(frame, valid)
-        min_count = int(PLANE_MIN_FRACTION * h * w)
-        up = ok & (n[..., 2] > UP_COS)
-        heights = world[..., 2]
-        for z0 in _peaks(heights[up], 0.01, min_count):
-            on = up & (np.abs(heights - z0) < PLANE_TOL_M)
-            if on.sum() >= min_count:
-                on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
-                plane |= on
-                if z0 > RAISED_PLANE_M:
-                    raised |= on
-        vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
-        azimuth = np.arctan2(n[..., 1], n[..., 0])
-        abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
-        counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
-        for b in np.flatnonzero(counts >= min_count):
-            centre = -np.pi + (b + 0.5) * 2 * np.pi / AZIMUTH_BINS
-            normal = np.array([np.cos(centre), np.sin(centre)], np.float32)
-            near = vertical & (np.cos(azimuth - centre) > np.cos(np.radians(12)))
-            offsets = world[..., 0] * normal[0] + world[..., 1] * normal[1]
-            for d0 in _peaks(offsets[near], 0.02, min_count):
-                on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
-                if on.sum() >= min_count:
-                    plane |= _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+        # Planes are large by definition: finding them on every PLANE_STRIDE-th pixel loses
+        # nothing but a pixel of their border, and costs a quarter.
+        st = PLANE_STRIDE
+        plane_s, raised_s = _find_planes(world[::st, ::st], n[::st, ::st], ok[::st, ::st], pixel_area[::st, ::st] * st * st,
+                                         int(PLANE_MIN_FRACTION * h * w) // (st * st))
+        plane = cv2.resize(plane_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        raised = cv2.resize(raised_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     # Plane masks are ragged at their borders (normals blur across edges): close small holes.
     plane = cv2.morphologyEx(plane.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool) & valid
     objects = valid & ~plane & ~edges
@@ -271,13 +292,14 @@ def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -
     return float(score * (0.6 if touches_border else 1.0))
 
 
-def size_prior(geometry: FrameGeometry, mask: np.ndarray) -> float:
+def size_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0) -> float:
     """Household objects measure ~3-60 cm: a region whose 3-D extent (5-95 % percentiles) is
     much larger is furniture or structure, one much smaller is a plane's ragged border. Metric
     size needs no category list, and it is what the pixel-shape prior cannot tell apart."""
     if geometry.world is None:
         return 1.0
-    pts = geometry.world[mask]
+    h, w = mask.shape
+    pts = geometry.world[y:y + h, x:x + w][mask]  # mask may be a crop whose corner is (x, y)
     pts = pts[np.isfinite(pts).all(1)]
     if len(pts) < 8:
         return 0.0
@@ -303,7 +325,7 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
             continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
         border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
         boxes.append([x, y, x + bw, y + bh])
-        scores.append(objectness(area, bw, bh, border) * size_prior(geometry, geometry.islands == label))
+        scores.append(objectness(area, bw, bh, border) * size_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
     return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
 
 
@@ -397,7 +419,7 @@ class ColourGeometricSegmenter:
                     continue
                 border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
                 masks.append(comp == label)
-                scores.append(0.5 * objectness(area, bw, bh, border) * size_prior(geometry, comp == label))
+                scores.append(0.5 * objectness(area, bw, bh, border) * size_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y))
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))

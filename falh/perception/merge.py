@@ -41,6 +41,27 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return np.count_nonzero(a & b) / union if union else 0.0
 
 
+class _Boxed:
+    """A mask with its bounding box and area, so pairwise IoU only touches the boxes' overlap
+    (most mask pairs in a frame do not overlap at all: full-frame IoUs dominated the merge)."""
+
+    def __init__(self, mask: np.ndarray) -> None:
+        rows = np.flatnonzero(mask.any(axis=1))
+        cols = np.flatnonzero(mask.any(axis=0))
+        self.mask = mask
+        self.area = int(np.count_nonzero(mask))
+        self.box = (rows[0], rows[-1] + 1, cols[0], cols[-1] + 1) if len(rows) else (0, 0, 0, 0)
+
+    def iou(self, other: "_Boxed") -> float:
+        y0, y1 = max(self.box[0], other.box[0]), min(self.box[1], other.box[1])
+        x0, x1 = max(self.box[2], other.box[2]), min(self.box[3], other.box[3])
+        if y0 >= y1 or x0 >= x1:
+            return 0.0
+        inter = np.count_nonzero(self.mask[y0:y1, x0:x1] & other.mask[y0:y1, x0:x1])
+        union = self.area + other.area - inter
+        return inter / union if union else 0.0
+
+
 def merge_masks(
     box_masks: np.ndarray,
     box_scores: np.ndarray,
@@ -49,16 +70,16 @@ def merge_masks(
     config: PerceptionConfig,
 ) -> MergedMasks:
     height, width = (box_masks if len(box_masks) else full_masks).shape[1:]
-    kept: list[np.ndarray] = []
+    kept: list[_Boxed] = []
     sources: list[str] = []
     scores: list[float] = []
     min_area = config.min_mask_area_px
 
     for idx in np.argsort(-np.asarray(box_scores), kind="stable"):
-        mask = box_masks[idx]
-        if np.count_nonzero(mask) < min_area:
+        mask = _Boxed(box_masks[idx])
+        if mask.area < min_area:
             continue
-        if any(iou(mask, other) >= config.merge_iou_threshold for other in kept):
+        if any(mask.iou(other) >= config.merge_iou_threshold for other in kept):
             continue
         kept.append(mask)
         sources.append(SOURCE_BOX)
@@ -66,9 +87,9 @@ def merge_masks(
 
     box_union = np.zeros((height, width), bool)
     contour_union = np.zeros((height, width), bool)
-    for mask in kept:
-        box_union |= mask
-        contour_union |= dilated_boundary(mask)
+    for boxed in kept:
+        box_union |= boxed.mask
+        contour_union |= dilated_boundary(boxed.mask)
 
     # Larger full masks first at equal score: they complete extents; fragments come after.
     full_areas = full_masks.reshape(len(full_masks), -1).sum(axis=1) if len(full_masks) else np.zeros(0)
@@ -78,7 +99,8 @@ def merge_masks(
         area = int(full_areas[idx])
         if area < min_area:
             continue
-        if any(iou(mask, other) >= config.merge_iou_threshold for other in kept):
+        boxed = _Boxed(mask)
+        if any(boxed.iou(other) >= config.merge_iou_threshold for other in kept):
             continue
         if np.count_nonzero(mask & box_union) / area > config.merge_inside_box_max:
             continue
@@ -86,11 +108,11 @@ def merge_masks(
         contour_px = np.count_nonzero(contour)
         if contour_px and np.count_nonzero(contour & contour_union) / contour_px > config.merge_boundary_overlap_max:
             continue
-        kept.append(mask)
+        kept.append(boxed)
         sources.append(SOURCE_FULL)
         scores.append(float(full_scores[idx]))
         contour_union |= contour
 
     kept = kept[: config.max_masks_per_frame]
-    stacked = np.stack(kept) if kept else np.zeros((0, height, width), bool)
+    stacked = np.stack([k.mask for k in kept]) if kept else np.zeros((0, height, width), bool)
     return MergedMasks(stacked, tuple(sources[: len(kept)]), np.asarray(scores[: len(kept)], dtype=np.float64))

@@ -1,10 +1,11 @@
 """Frames -> memory thread -> coarse plan -> fine search at the chosen view -> 3D goal, with the
 test doubles: the whole FALH flow through its public API."""
+from dataclasses import replace
 import math
 
 import pytest
 
-from falh.config import FalhConfig, FineSearchConfig, LiftConfig, PerceptionConfig
+from falh.config import TEST_DOUBLES_PERCEPTION, FalhConfig, FineSearchConfig, LiftConfig
 from falh.fine_search import FineSearch
 from falh.geometry import Pose2D
 from falh.localize import CoarseLocalizer
@@ -15,7 +16,7 @@ from tests.falh.scene import view
 
 
 def test_text_query_finds_the_object_seen_during_exploration():
-    cfg = FalhConfig(perception=PerceptionConfig(feature_dim=32),
+    cfg = FalhConfig(perception=replace(TEST_DOUBLES_PERCEPTION, feature_dim=32),
                      fine_search=FineSearchConfig(lift=LiftConfig(cluster_radius_m=0.1)))
     pipeline = PerceptionPipeline.from_config(cfg.perception)
     views = {

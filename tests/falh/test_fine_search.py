@@ -1,10 +1,11 @@
 """Equation (5) lifting (incl. a rotated, pitched camera) and the fine-search decision paths."""
+from dataclasses import replace
 import math
 
 import numpy as np
 import pytest
 
-from falh.config import FalhConfig, FineSearchConfig, LiftConfig, PerceptionConfig
+from falh.config import TEST_DOUBLES_PERCEPTION, FalhConfig, FineSearchConfig, LiftConfig
 from falh.fine_search import (
     PATH_DETECTOR, PATH_PROMPT_FREE, REASON_BELOW_TAU, REASON_NO_DEPTH, REASON_NO_MASK, FineSearch,
     back_project, largest_cluster, lift_mask,
@@ -71,7 +72,7 @@ def test_lifting_erodes_limits_and_keeps_the_largest_cluster():
 
 
 def _search(**kwargs):
-    cfg = FalhConfig(perception=PerceptionConfig(feature_dim=32), fine_search=FineSearchConfig(lift=LIFT, **kwargs))
+    cfg = FalhConfig(perception=replace(TEST_DOUBLES_PERCEPTION, feature_dim=32), fine_search=FineSearchConfig(lift=LIFT, **kwargs))
     return FineSearch.from_config(cfg)
 
 

@@ -1,11 +1,12 @@
 """Equation (4) visit order (exact vs heuristic) and the coarse localizer end to end."""
+from dataclasses import replace
 import itertools
 import math
 
 import numpy as np
 import pytest
 
-from falh.config import LocalizerConfig, MemoryConfig, PerceptionConfig
+from falh.config import TEST_DOUBLES_PERCEPTION, LocalizerConfig, MemoryConfig
 from falh.errors import FalhError
 from falh.geometry import Pose2D, camera_pose_from_ground
 from falh.localize import (
@@ -73,7 +74,7 @@ def test_callable_distance_changes_the_order_and_bad_distances_refused():
 
 
 def _localizer(memory, k=3):
-    pc = PerceptionConfig(feature_dim=16)
+    pc = replace(TEST_DOUBLES_PERCEPTION, feature_dim=16)
     return CoarseLocalizer(memory, IMAGE_ENCODERS.create("test-color-encoder", pc),
                            TEXT_ENCODERS.create("test-color-text-encoder", pc), LocalizerConfig(top_k=k))
 

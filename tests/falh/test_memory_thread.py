@@ -1,11 +1,12 @@
 """The memory thread with real threads: consistent snapshots, drop counting, failure surfacing."""
+from dataclasses import replace
 import threading
 import time
 
 import numpy as np
 import pytest
 
-from falh.config import MemoryConfig, PerceptionConfig
+from falh.config import TEST_DOUBLES_PERCEPTION, MemoryConfig
 from falh.errors import FalhError
 from falh.geometry import Pose2D, camera_pose_from_ground
 from falh.memory import Memory
@@ -152,7 +153,7 @@ def test_bad_backend_output_and_bad_input_raise_to_the_caller():
 
 
 def test_pipeline_feeds_the_thread():
-    pipeline = PerceptionPipeline.from_config(PerceptionConfig(feature_dim=32))
+    pipeline = PerceptionPipeline.from_config(replace(TEST_DOUBLES_PERCEPTION, feature_dim=32))
     memory = Memory(MemoryConfig(), 32)
     with MemoryThread.from_pipeline(memory, pipeline, synchronous=True) as thread:
         thread.submit(two_objects())

@@ -3,13 +3,13 @@ import dataclasses
 
 import numpy as np
 
-from falh.config import PerceptionConfig
+from falh.config import TEST_DOUBLES_PERCEPTION
 from falh.perception import PerceptionPipeline, merge_masks
 from falh.perception.merge import SOURCE_BOX, SOURCE_FULL, dilated_boundary, iou
 from tests.falh.scene import two_objects
 
 H, W = 60, 80
-CFG = PerceptionConfig(min_mask_area_px=10)
+CFG = dataclasses.replace(TEST_DOUBLES_PERCEPTION, min_mask_area_px=10)
 
 
 def rect(x0, y0, x1, y1):
@@ -83,7 +83,7 @@ def test_small_masks_and_mask_cap():
 
 
 def test_pipeline_on_a_synthetic_view():
-    pipeline = PerceptionPipeline.from_config(PerceptionConfig(feature_dim=32))
+    pipeline = PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, feature_dim=32))
     result = pipeline(two_objects())
     # red and blue come from the box path; the gray background from the full-image path
     assert result.sources.count(SOURCE_BOX) == 2 and result.sources.count(SOURCE_FULL) == 1
