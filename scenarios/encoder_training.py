@@ -24,9 +24,10 @@ from falh.models.weights import load_npz, save_npz
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
                                     CropDataConfig, CropSet, crops_from_apartment)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
+from robot_sim.errors import SimError
 from robot_sim.world.assets import CATEGORIES, COLOURS
 
-DATA_VERSION = 2
+DATA_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -50,11 +51,11 @@ class TrainConfig:
     threads: int = 1
 
 
-def _data_key(cfg: TrainConfig) -> str:
-    """Identifies the rendered crops; the crop size only enters the feature cache's key, so a
-    new input size re-runs the backbone on the stored crops instead of re-rendering."""
-    payload = json.dumps({"v": DATA_VERSION, "train": TRAIN_SEEDS[: cfg.n_train_apartments],
-                          "val": VALIDATION_SEEDS[: cfg.n_val_apartments], "data": asdict(cfg.data),
+def _apartment_key(cfg: TrainConfig, seed: int, training: bool) -> str:
+    """Identifies one apartment's rendered crops (each apartment draws from its own seed, so
+    adding apartments never changes the others'). The crop size only enters the feature
+    cache's name: a new input size re-runs the backbone on stored crops, not the renderer."""
+    payload = json.dumps({"v": DATA_VERSION, "seed": seed, "training": training, "data": asdict(cfg.data),
                           "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -62,19 +63,18 @@ def _data_key(cfg: TrainConfig) -> str:
 LABEL_ARRAYS = ("category", "colour", "variant", "split", "seed")
 
 
-def build_crops(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
-    """Render labelled crops, or load them from the cache. Crops are stored raw (their own
-    sizes, concatenated) so that any input size can be tried without rendering again."""
-    path = cache_dir / f"encoder-crops-{_data_key(cfg)}.npz"
+def _apartments(cfg: TrainConfig) -> list[tuple[int, bool]]:
+    return [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
+
+
+def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path) -> dict[str, np.ndarray]:
+    """One apartment's labelled crops, rendered or from the cache. Stored raw (their own sizes,
+    concatenated) so that any input size can be tried without rendering again."""
+    path = cache_dir / f"encoder-crops-{_apartment_key(cfg, seed, training)}.npz"
     if path.is_file():
-        log(f"cached crops {path}")
         return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
-    t0 = time.perf_counter()
-    seeds = [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
-    for i, (seed, training) in enumerate(seeds):
-        crops_from_apartment(seed, cfg.data, crops, training)
-        log(f"apartment {i + 1}/{len(seeds)} (seed {seed}): {len(crops)} crops, {time.perf_counter() - t0:.0f} s")
+    crops_from_apartment(seed, cfg.data, crops, training)
     arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),
               "shapes": np.array([c.shape[:2] for c in crops.crops], np.int32),
               "category": np.array(crops.category), "colour": np.array([c or "" for c in crops.colour]),
@@ -89,21 +89,30 @@ def unpack_crops(pixels: np.ndarray, shapes: np.ndarray) -> list[np.ndarray]:
     return [pixels[a:b].reshape(int(h), int(w), 3) for a, b, (h, w) in zip(starts, ends, shapes)]
 
 
-def build_features(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
-    """Backbone features of the cached crops at cfg.crop_size_px, cached per input size."""
-    path = cache_dir / f"encoder-features-{_data_key(cfg)}-{cfg.crop_size_px}px.npz"
-    if path.is_file():
-        log(f"cached features {path}")
-        return load_npz(path, ("features", *LABEL_ARRAYS), "feature cache")
-    data = build_crops(cfg, cache_dir, log)
-    crops = unpack_crops(data["pixels"], data["shapes"])
+def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | None = None) -> dict[str, np.ndarray]:
+    """Backbone features of every apartment's crops at cfg.crop_size_px, cached per apartment
+    and input size (rendering + features: ~15 s an apartment on 2 shared cores)."""
+    skipped = [] if skipped is None else skipped
+    parts = []
     t0 = time.perf_counter()
-    log(f"backbone features of {len(crops)} crops at {cfg.crop_size_px} px")
-    features = EfficientNetBackbone(cfg.crop_size_px).features(crops)
-    log(f"features done in {time.perf_counter() - t0:.0f} s")
-    arrays = {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}}
-    save_npz(path, arrays)
-    return arrays
+    backbone = None
+    apartments = _apartments(cfg)
+    for i, (seed, training) in enumerate(apartments):
+        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training)}-{cfg.crop_size_px}px.npz"
+        if not path.is_file():
+            try:
+                data = apartment_crops(cfg, seed, training, cache_dir)
+            except SimError as exc:
+                # Some seeds have no valid layout; they are skipped by name, and the report lists them.
+                log(f"apartment seed {seed} skipped: {exc}")
+                skipped.append(seed)
+                continue
+            backbone = backbone or EfficientNetBackbone(cfg.crop_size_px)
+            features = backbone.features(unpack_crops(data["pixels"], data["shapes"]))
+            save_npz(path, {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}})
+            log(f"apartment {i + 1}/{len(apartments)} (seed {seed}): {len(features)} crops, {time.perf_counter() - t0:.0f} s")
+        parts.append(load_npz(path, ("features", *LABEL_ARRAYS), "feature cache"))
+    return {k: np.concatenate([p[k] for p in parts]) for k in ("features", *LABEL_ARRAYS)}
 
 
 def text_embeddings(encoder: MiniLMTextEncoder, texts: list[str], cache_dir: Path, log) -> np.ndarray:
@@ -244,7 +253,8 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     texts = training_texts()
     text_encoder = MiniLMTextEncoder(PerceptionConfig())
     text_emb = text_embeddings(text_encoder, [t.text for t in texts], cache_dir, log)
-    data = build_features(cfg, cache_dir, log)
+    skipped: list[int] = []
+    data = build_features(cfg, cache_dir, log, skipped)
     t_data = time.perf_counter() - t0
     feats = data["features"].astype(np.float32)
     categories, colours, split = data["category"], data["colour"], data["split"]
@@ -267,7 +277,7 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     arrays["calib_a"], arrays["calib_b"] = np.array(a, np.float32), np.array(b, np.float32)
     report = {
         "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
-        "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
+        "train_apartments": cfg.n_train_apartments, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
         "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
         "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),
         "val_novel_mesh_top1": round(val_novel.get("top1", float("nan")), 4),

@@ -58,6 +58,9 @@ THIN_PX = 3
 CUT_THIN = False
 OBJECT_MAX_EXTENT_M = 0.7
 OBJECT_MIN_EXTENT_M = 0.03
+FLAT_COS = float(np.cos(np.radians(15)))
+FLAT_FREE = 0.4  # up to this share of normals on one face, no penalty
+FLAT_FLOOR = 0.05
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
 
 
@@ -71,6 +74,7 @@ class FrameGeometry:
     island_stats: np.ndarray  # cv2 stats per label
     depth: np.ndarray
     world: np.ndarray | None = None  # (H, W, 3) world points (NaN where invalid)
+    normals: np.ndarray | None = None  # (H, W, 3) unit normals facing the camera (0 where invalid)
 
     @property
     def empty(self) -> bool:
@@ -208,7 +212,7 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     plane = np.zeros((h, w), bool)
     raised = np.zeros((h, w), bool)
     edges = _depth_edges(depth)
-    world = None
+    world = n = None
     if valid.sum() >= min_area:
         world, n, ok, pixel_area = _world_points_and_normals(frame, valid)
         # Planes are large by definition: finding them on every PLANE_STRIDE-th pixel loses
@@ -228,7 +232,7 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     if CUT_THIN:
         objects = _cut_thin_structures(objects, min_area)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
-    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth, world)
+    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth, world, n)
 
 
 def _cut_thin_structures(objects: np.ndarray, min_area: int) -> np.ndarray:
@@ -292,26 +296,41 @@ def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -
     return float(score * (0.6 if touches_border else 1.0))
 
 
-def size_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0) -> float:
-    """Household objects measure ~3-60 cm: a region whose 3-D extent (5-95 % percentiles) is
-    much larger is furniture or structure, one much smaller is a plane's ragged border. Metric
-    size needs no category list, and it is what the pixel-shape prior cannot tell apart."""
+def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0) -> float:
+    """How much a region looks like a household object in 3-D, from depth alone (no category
+    list): (a) size: objects measure ~3-70 cm (5-95 % extent of their points); much larger is
+    furniture or structure, much smaller a plane's ragged border; (b) shape: objects are curved
+    or many-faced, while a region whose normals nearly all agree is one flat face, i.e. a
+    furniture part or a piece of wall (measured on held-out tuning renders: regions with more
+    than half their normals within 15 deg of the median normal were objects ~5 % of the time,
+    the others ~34 %). `mask` may be a crop whose top-left corner is (x, y)."""
     if geometry.world is None:
         return 1.0
     h, w = mask.shape
-    pts = geometry.world[y:y + h, x:x + w][mask]  # mask may be a crop whose corner is (x, y)
-    pts = pts[np.isfinite(pts).all(1)]
+    pts = geometry.world[y:y + h, x:x + w][mask]
+    normals = geometry.normals[y:y + h, x:x + w][mask]
+    good = np.isfinite(pts).all(1)
+    pts, normals = pts[good], normals[good]
     if len(pts) < 8:
         return 0.0
     if len(pts) > 400:
-        pts = pts[:: len(pts) // 400]
+        step = len(pts) // 400
+        pts, normals = pts[::step], normals[::step]
     lo, hi = np.percentile(pts, [5, 95], axis=0)
     extent = float(np.linalg.norm(hi - lo))
     if extent > OBJECT_MAX_EXTENT_M:
-        return float(max(0.05, OBJECT_MAX_EXTENT_M / extent) ** 2)
-    if extent < OBJECT_MIN_EXTENT_M:
-        return float(extent / OBJECT_MIN_EXTENT_M)
-    return 1.0
+        prior = max(0.05, OBJECT_MAX_EXTENT_M / extent) ** 2
+    elif extent < OBJECT_MIN_EXTENT_M:
+        prior = extent / OBJECT_MIN_EXTENT_M
+    else:
+        prior = 1.0
+    normals = normals[np.abs(normals).sum(1) > 0]
+    if len(normals) >= 8:
+        median = np.median(normals, axis=0)
+        median /= max(float(np.linalg.norm(median)), 1e-9)
+        flat = float(np.mean(normals @ median > FLAT_COS))
+        prior *= float(np.clip((1.0 - flat) / (1.0 - FLAT_FREE), FLAT_FLOOR, 1.0))
+    return float(prior)
 
 
 def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
@@ -325,7 +344,7 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
             continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
         border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
         boxes.append([x, y, x + bw, y + bh])
-        scores.append(objectness(area, bw, bh, border) * size_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
+        scores.append(objectness(area, bw, bh, border) * geometric_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
     return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
 
 
@@ -419,7 +438,7 @@ class ColourGeometricSegmenter:
                     continue
                 border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
                 masks.append(comp == label)
-                scores.append(0.5 * objectness(area, bw, bh, border) * size_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y))
+                scores.append(0.5 * objectness(area, bw, bh, border) * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y))
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))
