@@ -24,9 +24,10 @@ from falh.models.weights import load_npz, save_npz
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
                                     CropDataConfig, CropSet, crops_from_apartment)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
+from robot_sim.errors import SimError
 from robot_sim.world.assets import CATEGORIES, COLOURS
 
-DATA_VERSION = 1
+DATA_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -44,37 +45,74 @@ class TrainConfig:
     input_dropout: float = 0.2
     temperature: float = 0.05
     text_to_image_weight: float = 1.0
+    text_pool: int = 1024  # random negative texts per step (besides each crop's positive)
+    # One intra-op thread: the head is small, a second thread on a shared 2-core machine makes a
+    # step 2x slower, and one thread makes the float summation order (so the weights) reproducible.
+    threads: int = 1
 
 
-def _data_key(cfg: TrainConfig) -> str:
-    payload = json.dumps({"v": DATA_VERSION, "train": TRAIN_SEEDS[: cfg.n_train_apartments],
-                          "val": VALIDATION_SEEDS[: cfg.n_val_apartments], "data": asdict(cfg.data),
-                          "crop": cfg.crop_size_px, "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
+def _apartment_key(cfg: TrainConfig, seed: int, training: bool) -> str:
+    """Identifies one apartment's rendered crops (each apartment draws from its own seed, so
+    adding apartments never changes the others'). The crop size only enters the feature
+    cache's name: a new input size re-runs the backbone on stored crops, not the renderer."""
+    payload = json.dumps({"v": DATA_VERSION, "seed": seed, "training": training, "data": asdict(cfg.data),
+                          "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
-def build_features(cfg: TrainConfig, cache_dir: Path, log) -> dict[str, np.ndarray]:
-    """Render crops and extract backbone features, or load them from the cache."""
-    path = cache_dir / f"encoder-data-{_data_key(cfg)}.npz"
+LABEL_ARRAYS = ("category", "colour", "variant", "split", "seed")
+
+
+def _apartments(cfg: TrainConfig) -> list[tuple[int, bool]]:
+    return [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
+
+
+def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path) -> dict[str, np.ndarray]:
+    """One apartment's labelled crops, rendered or from the cache. Stored raw (their own sizes,
+    concatenated) so that any input size can be tried without rendering again."""
+    path = cache_dir / f"encoder-crops-{_apartment_key(cfg, seed, training)}.npz"
     if path.is_file():
-        log(f"cached features {path}")
-        return load_npz(path, ("features", "category", "colour", "split", "seed"), "feature cache")
-    backbone = EfficientNetBackbone(cfg.crop_size_px)
+        return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
-    t0 = time.perf_counter()
-    seeds = [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
-    feats = []
-    done = 0
-    for i, (seed, training) in enumerate(seeds):
-        crops_from_apartment(seed, cfg.data, crops, training)
-        feats.append(backbone.features(crops.crops[done:]))
-        done = len(crops)
-        log(f"apartment {i + 1}/{len(seeds)} (seed {seed}): {done} crops, {time.perf_counter() - t0:.0f} s")
-    arrays = {"features": np.concatenate(feats).astype(np.float16),
+    crops_from_apartment(seed, cfg.data, crops, training)
+    arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),
+              "shapes": np.array([c.shape[:2] for c in crops.crops], np.int32),
               "category": np.array(crops.category), "colour": np.array([c or "" for c in crops.colour]),
               "variant": np.array(crops.variant), "split": np.array(crops.split, np.int8), "seed": np.array(crops.seed, np.int32)}
     save_npz(path, arrays)
     return arrays
+
+
+def unpack_crops(pixels: np.ndarray, shapes: np.ndarray) -> list[np.ndarray]:
+    ends = np.cumsum(shapes[:, 0].astype(np.int64) * shapes[:, 1] * 3)
+    starts = np.concatenate([[0], ends[:-1]])
+    return [pixels[a:b].reshape(int(h), int(w), 3) for a, b, (h, w) in zip(starts, ends, shapes)]
+
+
+def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | None = None) -> dict[str, np.ndarray]:
+    """Backbone features of every apartment's crops at cfg.crop_size_px, cached per apartment
+    and input size (rendering + features: ~15 s an apartment on 2 shared cores)."""
+    skipped = [] if skipped is None else skipped
+    parts = []
+    t0 = time.perf_counter()
+    backbone = None
+    apartments = _apartments(cfg)
+    for i, (seed, training) in enumerate(apartments):
+        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training)}-{cfg.crop_size_px}px.npz"
+        if not path.is_file():
+            try:
+                data = apartment_crops(cfg, seed, training, cache_dir)
+            except SimError as exc:
+                # Some seeds have no valid layout; they are skipped by name, and the report lists them.
+                log(f"apartment seed {seed} skipped: {exc}")
+                skipped.append(seed)
+                continue
+            backbone = backbone or EfficientNetBackbone(cfg.crop_size_px)
+            features = backbone.features(unpack_crops(data["pixels"], data["shapes"]))
+            save_npz(path, {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}})
+            log(f"apartment {i + 1}/{len(apartments)} (seed {seed}): {len(features)} crops, {time.perf_counter() - t0:.0f} s")
+        parts.append(load_npz(path, ("features", *LABEL_ARRAYS), "feature cache"))
+    return {k: np.concatenate([p[k] for p in parts]) for k in ("features", *LABEL_ARRAYS)}
 
 
 def text_embeddings(encoder: MiniLMTextEncoder, texts: list[str], cache_dir: Path, log) -> np.ndarray:
@@ -123,19 +161,25 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
     steps_per_epoch = max(1, len(x_all) // cfg.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
     neg_inf = torch.tensor(-1e9)
+    n_texts = len(text_emb)
+    torch.set_num_threads(cfg.threads)
     for epoch in range(cfg.epochs):
         order = torch.from_numpy(rng.permutation(len(x_all)))
         total = 0.0
         for k in range(steps_per_epoch):
             idx = order[k * cfg.batch:(k + 1) * cfg.batch]
             z = torch.nn.functional.normalize(head(x_all[idx]), dim=1)
-            logits = z @ t_emb.T / cfg.temperature
-            p = pos_t[lab_t[idx]]
+            p_all = pos_t[lab_t[idx]]
+            # One positive text per crop, plus a random share of all texts as negatives: the
+            # full 4k-text softmax costs 4x more per step for the same ranking signal.
+            choice = torch.multinomial(p_all.float(), 1).squeeze(1)
+            pool = torch.unique(torch.cat([choice, torch.from_numpy(rng.choice(n_texts, cfg.text_pool, replace=False))]))
+            logits = z @ t_emb[pool].T / cfg.temperature
+            p = p_all[:, pool]
             loss_i2t = (torch.logsumexp(logits, 1) - torch.logsumexp(torch.where(p, logits, neg_inf), 1)).mean()
-            # text -> image: one positive text per crop, ranked against every crop in the batch.
-            choice = torch.multinomial(p.float(), 1).squeeze(1)
-            t2i = logits[:, choice].T  # [text_k, crop_j]
-            p2 = p[:, choice].T
+            # text -> image: each crop's chosen positive text, ranked against every crop in the batch.
+            t2i = (z @ t_emb[choice].T / cfg.temperature).T  # [text_k, crop_j]
+            p2 = p_all[:, choice].T
             loss_t2i = (torch.logsumexp(t2i, 1) - torch.logsumexp(torch.where(p2, t2i, neg_inf), 1)).mean()
             loss = loss_i2t + cfg.text_to_image_weight * loss_t2i
             opt.zero_grad()
@@ -209,7 +253,8 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     texts = training_texts()
     text_encoder = MiniLMTextEncoder(PerceptionConfig())
     text_emb = text_embeddings(text_encoder, [t.text for t in texts], cache_dir, log)
-    data = build_features(cfg, cache_dir, log)
+    skipped: list[int] = []
+    data = build_features(cfg, cache_dir, log, skipped)
     t_data = time.perf_counter() - t0
     feats = data["features"].astype(np.float32)
     categories, colours, split = data["category"], data["colour"], data["split"]
@@ -232,7 +277,7 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     arrays["calib_a"], arrays["calib_b"] = np.array(a, np.float32), np.array(b, np.float32)
     report = {
         "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
-        "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
+        "train_apartments": cfg.n_train_apartments, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
         "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
         "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),
         "val_novel_mesh_top1": round(val_novel.get("top1", float("nan")), 4),

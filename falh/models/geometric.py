@@ -32,6 +32,13 @@ DEPTH_EDGE_ABS_M = 0.02
 # Object faces are smaller at the distances the robot sees them from.
 PLANE_MIN_FRACTION = 0.012
 PLANE_TOL_M = 0.015
+# ... and >= 0.06 m^2 on its surface: furniture tops and sides, walls, floors. Object faces
+# (a mug, a lamp shade, a cushion side) are smaller, however close they are.
+PLANE_MIN_AREA_M2 = 0.06
+PLANE_WHOLE_AREA_M2 = 0.25
+PLANE_PIECE_AREA_M2 = 0.01
+MIN_SLANT_COS = 0.25
+PLANE_STRIDE = 2  # grazing views: cap the per-pixel area stretch at 4x
 UP_COS = 0.9  # normals within ~25 deg of up are horizontal surfaces
 VERTICAL_SIN = 0.25
 AZIMUTH_BINS = 36
@@ -45,6 +52,15 @@ BORDER_PX = 2
 # Islands filling less than this share of their box are furniture frames joined to the objects
 # they hold (a bookshelf and its cans); proposing them would swallow those objects.
 MIN_ISLAND_FILL = 0.35
+# Half the thickness of the structures cut away from frame-like islands: a table's edge, legs
+# and shelf boards are 3-6 px wide at the distances the robot sees them from.
+THIN_PX = 3
+CUT_THIN = False
+OBJECT_MAX_EXTENT_M = 0.7
+OBJECT_MIN_EXTENT_M = 0.03
+FLAT_COS = float(np.cos(np.radians(15)))
+FLAT_FREE = 0.4  # up to this share of normals on one face, no penalty
+FLAT_FLOOR = 0.05
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
 
 
@@ -57,6 +73,8 @@ class FrameGeometry:
     islands: np.ndarray  # (H, W) int32 labels of connected non-plane regions (0 = none)
     island_stats: np.ndarray  # cv2 stats per label
     depth: np.ndarray
+    world: np.ndarray | None = None  # (H, W, 3) world points (NaN where invalid)
+    normals: np.ndarray | None = None  # (H, W, 3) unit normals facing the camera (0 where invalid)
 
     @property
     def empty(self) -> bool:
@@ -83,29 +101,53 @@ def _depth_edges(depth: np.ndarray) -> np.ndarray:
 
 
 def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
+    """World points, camera-facing unit normals, their validity and each pixel's metric area.
+    Component-wise (one contiguous (H, W) plane per coordinate): ~3x faster than (H, W, 3) ops."""
     h, w = frame.shape
     K = frame.K
-    us, vs = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     z = np.where(valid, frame.depth, np.nan).astype(np.float32)
-    cam = np.stack([(us - K[0, 2]) / K[0, 0] * z, (vs - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    xc = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None, :] * z
+    yc = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None] * z
     R = frame.T_world_cam[:3, :3].astype(np.float32)
-    world = cam @ R.T + frame.T_world_cam[:3, 3].astype(np.float32)
+    t = frame.T_world_cam[:3, 3].astype(np.float32)
+    p = [R[i, 0] * xc + R[i, 1] * yc + R[i, 2] * z + t[i] for i in range(3)]
     # Normals from 2-pixel central differences: less noise than 1-pixel ones, still sharp edges.
-    dx = np.zeros_like(world)
-    dy = np.zeros_like(world)
-    dx[:, 2:-2] = world[:, 4:] - world[:, :-4]
-    dy[2:-2, :] = world[4:, :] - world[:-4, :]
-    n = np.cross(dx, dy)
-    norm = np.linalg.norm(n, axis=-1, keepdims=True)
+    dx, dy = [], []
+    for c in p:
+        ddx = np.zeros_like(c)
+        ddy = np.zeros_like(c)
+        ddx[:, 2:-2] = c[:, 4:] - c[:, :-4]
+        ddy[2:-2, :] = c[4:, :] - c[:-4, :]
+        dx.append(ddx)
+        dy.append(ddy)
+    n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]]
+    norm = np.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+    to_cam = [t[i] - p[i] for i in range(3)]
+    dist = np.sqrt(to_cam[0] * to_cam[0] + to_cam[1] * to_cam[1] + to_cam[2] * to_cam[2])
     with np.errstate(invalid="ignore", divide="ignore"):
-        n = n / norm
-    # Orient every normal towards the camera.
-    to_cam = frame.T_world_cam[:3, 3].astype(np.float32) - world
-    flip = np.sum(n * to_cam, axis=-1) < 0
-    n[flip] *= -1
-    ok = valid & np.isfinite(n).all(-1) & (norm[..., 0] > 0)
-    n[~ok] = 0.0
-    return world, n, ok
+        facing = (n[0] * to_cam[0] + n[1] * to_cam[1] + n[2] * to_cam[2]) / norm
+        ok = valid & np.isfinite(facing) & (norm > 0)
+        # Orient every normal towards the camera.
+        scale = np.where(ok, np.where(facing < 0, -1.0, 1.0) / norm, 0.0).astype(np.float32)
+        # Metric area each pixel covers on its surface: z^2 / (fx fy), stretched by the viewing slant.
+        slant = np.abs(facing) / dist
+    normals = np.stack([c * scale for c in n], axis=-1)
+    pixel_area = np.where(ok, z * z / np.float32(K[0, 0] * K[1, 1]) / np.maximum(slant, MIN_SLANT_COS), 0.0).astype(np.float32)
+    return np.stack(p, axis=-1), normals, ok, pixel_area
+
+
+def _large_parts(on: np.ndarray, pixel_area: np.ndarray, min_area_m2: float) -> np.ndarray:
+    """The connected parts of a plane hypothesis that are large in metres, not only in pixels:
+    a lamp shade or a laptop lid close to the camera fills many pixels but is no wall or table."""
+    count, labels = cv2.connectedComponents(on.astype(np.uint8), connectivity=4)
+    if count <= 1:
+        return on
+    area = np.bincount(labels.ravel(), weights=pixel_area.ravel(), minlength=count)
+    # A large plane seen in pieces (a shelf's back panel between its boards): every piece of it
+    # that is not tiny belongs to it.
+    keep = (area >= min_area_m2) | ((area[1:].sum() >= PLANE_WHOLE_AREA_M2) & (area >= PLANE_PIECE_AREA_M2))
+    keep[0] = False
+    return keep[labels]
 
 
 def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
@@ -130,6 +172,36 @@ def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
     return [lo + (b + 0.5) * bin_m for b in peaks]
 
 
+def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: np.ndarray, min_count: int):
+    """Large horizontal planes (peaks of height among up-facing pixels) and large vertical ones
+    (peaks of offset per normal azimuth), each kept where it is large in metres."""
+    plane = np.zeros(ok.shape, bool)
+    raised = np.zeros(ok.shape, bool)
+    up = ok & (n[..., 2] > UP_COS)
+    heights = world[..., 2]
+    for z0 in _peaks(heights[up], 0.01, min_count):
+        on = up & (np.abs(heights - z0) < PLANE_TOL_M)
+        if on.sum() >= min_count:
+            on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+            plane |= on
+            if z0 > RAISED_PLANE_M:
+                raised |= on
+    vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
+    azimuth = np.arctan2(n[..., 1], n[..., 0])
+    abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
+    counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
+    for b in np.flatnonzero(counts >= min_count):
+        centre = -np.pi + (b + 0.5) * 2 * np.pi / AZIMUTH_BINS
+        normal = np.array([np.cos(centre), np.sin(centre)], np.float32)
+        near = vertical & (np.cos(azimuth - centre) > np.cos(np.radians(12)))
+        offsets = world[..., 0] * normal[0] + world[..., 1] * normal[1]
+        for d0 in _peaks(offsets[near], 0.02, min_count):
+            on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
+            if on.sum() >= min_count:
+                plane |= _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+    return plane, raised
+
+
 def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     h, w = frame.shape
     depth = frame.depth
@@ -140,30 +212,16 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     plane = np.zeros((h, w), bool)
     raised = np.zeros((h, w), bool)
     edges = _depth_edges(depth)
+    world = n = None
     if valid.sum() >= min_area:
-        world, n, ok = _world_points_and_normals(frame, valid)
-        min_count = int(PLANE_MIN_FRACTION * h * w)
-        up = ok & (n[..., 2] > UP_COS)
-        heights = world[..., 2]
-        for z0 in _peaks(heights[up], 0.01, min_count):
-            on = up & (np.abs(heights - z0) < PLANE_TOL_M)
-            if on.sum() >= min_count:
-                plane |= on
-                if z0 > RAISED_PLANE_M:
-                    raised |= on
-        vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
-        azimuth = np.arctan2(n[..., 1], n[..., 0])
-        abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
-        counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
-        for b in np.flatnonzero(counts >= min_count):
-            centre = -np.pi + (b + 0.5) * 2 * np.pi / AZIMUTH_BINS
-            normal = np.array([np.cos(centre), np.sin(centre)], np.float32)
-            near = vertical & (np.cos(azimuth - centre) > np.cos(np.radians(12)))
-            offsets = world[..., 0] * normal[0] + world[..., 1] * normal[1]
-            for d0 in _peaks(offsets[near], 0.02, min_count):
-                on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
-                if on.sum() >= min_count:
-                    plane |= on
+        world, n, ok, pixel_area = _world_points_and_normals(frame, valid)
+        # Planes are large by definition: finding them on every PLANE_STRIDE-th pixel loses
+        # nothing but a pixel of their border, and costs a quarter.
+        st = PLANE_STRIDE
+        plane_s, raised_s = _find_planes(world[::st, ::st], n[::st, ::st], ok[::st, ::st], pixel_area[::st, ::st] * st * st,
+                                         int(PLANE_MIN_FRACTION * h * w) // (st * st))
+        plane = cv2.resize(plane_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
+        raised = cv2.resize(raised_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     # Plane masks are ragged at their borders (normals blur across edges): close small holes.
     plane = cv2.morphologyEx(plane.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool) & valid
     objects = valid & ~plane & ~edges
@@ -171,8 +229,41 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     objects[:BORDER_PX, :] = objects[-BORDER_PX:, :] = False
     objects[:, :BORDER_PX] = objects[:, -BORDER_PX:] = False
     objects = cv2.morphologyEx(objects.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8))
+    if CUT_THIN:
+        objects = _cut_thin_structures(objects, min_area)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
-    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth)
+    return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth, world, n)
+
+
+def _cut_thin_structures(objects: np.ndarray, min_area: int) -> np.ndarray:
+    """Split frame-like islands (a table's front edge and legs with the things standing on it, a
+    shelf's boards with its cans) into their thick parts: pixels within THIN_PX of the island's
+    border are dropped, each remaining core grows back by THIN_PX inside the island. Structures
+    thinner than 2 * THIN_PX vanish, objects keep their outline."""
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
+    out = objects.astype(bool)
+    h, w = objects.shape
+    for label in range(1, count):
+        x, y, bw, bh, area = (int(v) for v in stats[label])
+        if area < min_area or (area >= MIN_ISLAND_FILL * bw * bh and area <= MAX_OBJECT_FRACTION * h * w):
+            continue
+        x0, y0, x1, y1 = max(0, x - 1), max(0, y - 1), min(w, x + bw + 1), min(h, y + bh + 1)
+        island = (labels[y0:y1, x0:x1] == label).astype(np.uint8)
+        core = (cv2.distanceTransform(island, cv2.DIST_L2, 3) > THIN_PX).astype(np.uint8)
+        grown = cv2.dilate(core, np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8)) & island
+        # Cores that touch after growing stay one part; thin links between them are cut.
+        n_parts, parts = cv2.connectedComponents(core, connectivity=8)
+        if n_parts <= 2:
+            continue  # one thick part: nothing to split
+        region = out[y0:y1, x0:x1]
+        region[island.astype(bool)] = False
+        region |= grown.astype(bool)
+        # Keep the grown cores apart: a pixel claimed by two cores is a seam, not an object.
+        owner = cv2.dilate(parts.astype(np.float32), np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8))
+        owner_min = -cv2.dilate(-np.where(parts > 0, parts, n_parts + 1).astype(np.float32),
+                                np.ones((2 * THIN_PX + 1, 2 * THIN_PX + 1), np.uint8))
+        region &= ~((owner != owner_min) & grown.astype(bool))
+    return out.astype(np.uint8)
 
 
 class _GeometryCache:
@@ -205,6 +296,43 @@ def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -
     return float(score * (0.6 if touches_border else 1.0))
 
 
+def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0) -> float:
+    """How much a region looks like a household object in 3-D, from depth alone (no category
+    list): (a) size: objects measure ~3-70 cm (5-95 % extent of their points); much larger is
+    furniture or structure, much smaller a plane's ragged border; (b) shape: objects are curved
+    or many-faced, while a region whose normals nearly all agree is one flat face, i.e. a
+    furniture part or a piece of wall (measured on held-out tuning renders: regions with more
+    than half their normals within 15 deg of the median normal were objects ~5 % of the time,
+    the others ~34 %). `mask` may be a crop whose top-left corner is (x, y)."""
+    if geometry.world is None:
+        return 1.0
+    h, w = mask.shape
+    pts = geometry.world[y:y + h, x:x + w][mask]
+    normals = geometry.normals[y:y + h, x:x + w][mask]
+    good = np.isfinite(pts).all(1)
+    pts, normals = pts[good], normals[good]
+    if len(pts) < 8:
+        return 0.0
+    if len(pts) > 400:
+        step = len(pts) // 400
+        pts, normals = pts[::step], normals[::step]
+    lo, hi = np.percentile(pts, [5, 95], axis=0)
+    extent = float(np.linalg.norm(hi - lo))
+    if extent > OBJECT_MAX_EXTENT_M:
+        prior = max(0.05, OBJECT_MAX_EXTENT_M / extent) ** 2
+    elif extent < OBJECT_MIN_EXTENT_M:
+        prior = extent / OBJECT_MIN_EXTENT_M
+    else:
+        prior = 1.0
+    normals = normals[np.abs(normals).sum(1) > 0]
+    if len(normals) >= 8:
+        median = np.median(normals, axis=0)
+        median /= max(float(np.linalg.norm(median)), 1e-9)
+        flat = float(np.mean(normals @ median > FLAT_COS))
+        prior *= float(np.clip((1.0 - flat) / (1.0 - FLAT_FREE), FLAT_FLOOR, 1.0))
+    return float(prior)
+
+
 def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
     h, w = shape
     boxes, scores = [], []
@@ -216,7 +344,7 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
             continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
         border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
         boxes.append([x, y, x + bw, y + bh])
-        scores.append(objectness(area, bw, bh, border))
+        scores.append(objectness(area, bw, bh, border) * geometric_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
     return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
 
 
@@ -310,7 +438,7 @@ class ColourGeometricSegmenter:
                     continue
                 border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
                 masks.append(comp == label)
-                scores.append(0.5 * objectness(area, bw, bh, border))
+                scores.append(0.5 * objectness(area, bw, bh, border) * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y))
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))
