@@ -87,3 +87,15 @@ def test_worker_count_does_not_change_results(tmp_path):
         return [{k: v for k, v in r.items() if k not in speed_fields} for r in out.records]
 
     assert results(1) == results(2)
+
+
+def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
+    from scenarios.errors import ScenarioError
+
+    folder, first = tiny_run
+    again = evaluate([folder / "tiny.yaml"], folder / "out", resume=True)  # nothing left to run
+    assert again.records == first.records
+    jsonl = folder / "out" / "queries.jsonl"
+    jsonl.write_text(jsonl.read_text() + '{"episode": "tiny", "query_in')
+    with pytest.raises(ScenarioError, match="is not JSON"):
+        evaluate([folder / "tiny.yaml"], folder / "out", resume=True)
