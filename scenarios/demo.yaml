@@ -3,7 +3,7 @@
 # including ones that moved after it last saw them.
 name: demo
 world: {seed: 201, template: two_room}
-explore: {mode: autonomous, time_limit_s: 300}
+explore: {mode: autonomous, time_limit_s: 180}
 queries:
   - {text: something to drink coffee or tea from, kind: description, target: {category: mug}}
   - {text: scrubber, kind: synonym, target: {category: sponge}}

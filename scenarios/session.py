@@ -23,9 +23,9 @@ from scenarios.nav_adapter import depth_points_world, nav_scan
 class KeyframePolicy:
     """Which camera frames go to the memory: after enough motion, or after a while standing."""
 
-    min_translation_m: float = 0.25  # half a memory cell: every cell is seen from nearby
-    min_rotation_rad: float = math.radians(15)  # a quarter of the camera's 69 deg field of view
-    max_interval_s: float = 3.0  # refresh what the robot is looking at even when it stands still
+    min_translation_m: float = 0.5  # one memory cell: each cell gets a fresh view as the robot passes
+    min_rotation_rad: float = math.radians(30)  # under one 45 deg yaw bin, under half the 69 deg field of view
+    max_interval_s: float = 5.0  # refresh what the robot is looking at even when it stands still
 
 
 def navigator_config_for(rig_cfg, deterministic: bool = False) -> NavigatorConfig:
