@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import json
 import os
+import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -44,12 +46,29 @@ def _episode_id(path: Path) -> str:
     return path.stem
 
 
-def _run_one(path: str, runner_config: RunnerConfig, rrd_dir: str | None, rrd_file: str | None = None) -> tuple[str, list[dict], dict, float]:
+def _print_progress(message: str) -> None:
+    print(f"  {message}", file=sys.stderr, flush=True)
+
+
+def _run_one(path: str, runner_config: RunnerConfig, rrd_dir: str | None, rrd_file: str | None = None,
+             verbose: bool = False) -> tuple[str, list[dict], dict, float]:
     scenario = load_scenario(path)
     eid = _episode_id(Path(path))
     rrd = rrd_file or (os.path.join(rrd_dir, f"{eid}.rrd") if rrd_dir else None)
-    result = EpisodeRunner(scenario, runner_config, rrd=rrd, episode_id=eid).run()
+    result = EpisodeRunner(scenario, runner_config, rrd=rrd, episode_id=eid,
+                           progress=_print_progress if verbose else None).run()
     return eid, result.records, result.exploration, result.wall_s
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    """Worker initializer: a worker whose parent died (killed eval) stops instead of running on."""
+    def watch() -> None:
+        while True:
+            time.sleep(2.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def _append_jsonl(path: Path, records: list[dict]) -> None:
@@ -83,6 +102,7 @@ class EvalResult:
 def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = False, runner_config: RunnerConfig | None = None,
              rrd_dir: Path | None = None, progress: Callable[[str], None] | None = None, single_rrd: Path | None = None,
              ray_address: str | None = None) -> EvalResult:
+    verbose = progress is not None  # episodes in worker processes report their own steps then
     progress = progress or (lambda m: None)
     runner_config = runner_config or RunnerConfig()
     # Validate every file before spending minutes on the first episode.
@@ -126,8 +146,10 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
     else:
         # One fresh process per episode, whatever the worker count: OMPL's RNG is process-wide and
         # seeded once, so sharing a process between episodes would make results depend on order.
-        with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1) as pool:
-            futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None) for f in todo]
+        with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1, initializer=_exit_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
+            futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None, verbose)
+                       for f in todo]
             try:
                 for fut in as_completed(futures):
                     collect(fut.result())

@@ -6,8 +6,10 @@ import sys
 from typing import Callable
 
 
-def reporter(args) -> Callable[[str], None]:
+def reporter(args) -> Callable[[str], None] | None:
+    """None when quiet (--json or CI): callers then print nothing, workers included."""
     quiet = getattr(args, "json", False) or os.environ.get("CI", "").lower() in ("1", "true", "yes")
     if quiet:
-        return lambda message: None
+        os.environ["TQDM_DISABLE"] = "1"  # model-loading bars too, in this process and its workers
+        return None
     return lambda message: print(f"  {message}", file=sys.stderr, flush=True)

@@ -26,7 +26,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     progress = reporter(args)
-    progress(f"demo: {args.scenario} -> {args.rrd}")
+    if progress is not None:
+        progress(f"demo: {args.scenario} -> {args.rrd}")
     result = evaluate([Path(args.scenario)], Path(args.out), progress=progress, single_rrd=Path(args.rrd))
     if not args.json:
         print(markdown_table(result.summary, result.records))

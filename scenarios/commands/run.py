@@ -20,8 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     path = Path(args.file)
-    rrd_dir = None
-    result = evaluate([path], Path(args.out), workers=1, rrd_dir=rrd_dir, progress=reporter(args),
+    result = evaluate([path], Path(args.out), workers=1, progress=reporter(args),
                       single_rrd=Path(args.rrd) if args.rrd else None)
     if not args.json:
         print(markdown_table(result.summary, result.records))
