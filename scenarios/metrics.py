@@ -7,7 +7,6 @@ depends on (Success after GoalError and RobotToTarget, SPL after Success and the
 """
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -215,10 +214,11 @@ def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolu
                         start_xy: tuple[float, float], target_aabbs: list[AABB], radius_m: float) -> float:
     """Shortest 8-connected path length on the ground-truth free grid from start to any free cell within
     `radius_m` of a target AABB (in the plane). Infinite when no such cell is reachable."""
+    from navigation.grid import FREE, OCCUPIED, build_cost_grid, geodesic_distance
+
+    grid = build_cost_grid(np.where(free, FREE, OCCUPIED).astype(np.int8), origin_xy, resolution, 0.0)
     ny, nx = free.shape
-    ys = origin_xy[1] + (np.arange(ny) + 0.5) * resolution
-    xs = origin_xy[0] + (np.arange(nx) + 0.5) * resolution
-    gx, gy = np.meshgrid(xs, ys)
+    gx, gy = np.meshgrid(origin_xy[0] + (np.arange(nx) + 0.5) * resolution, origin_xy[1] + (np.arange(ny) + 0.5) * resolution)
     goal = np.zeros_like(free)
     for (lo, hi) in target_aabbs:
         dx = np.maximum(0, np.maximum(lo[0] - gx, gx - hi[0]))
@@ -228,25 +228,12 @@ def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolu
     sy, sx = int((start_xy[1] - origin_xy[1]) // resolution), int((start_xy[0] - origin_xy[0]) // resolution)
     if not (0 <= sy < ny and 0 <= sx < nx) or not goal.any():
         return math.inf
-    dist = np.full(free.shape, np.inf)
-    dist[sy, sx] = 0.0
-    heap = [(0.0, sy, sx)]
-    steps = [(-1, 0, 1.0), (1, 0, 1.0), (0, -1, 1.0), (0, 1, 1.0),
-             (-1, -1, math.sqrt(2)), (-1, 1, math.sqrt(2)), (1, -1, math.sqrt(2)), (1, 1, math.sqrt(2))]
-    while heap:
-        d, y, x = heapq.heappop(heap)
-        if d > dist[y, x]:
-            continue
-        if goal[y, x]:
-            return d * resolution
-        for dy_, dx_, c in steps:
-            yy, xx = y + dy_, x + dx_
-            if 0 <= yy < ny and 0 <= xx < nx and (free[yy, xx] or (yy == sy and xx == sx)):
-                nd = d + c
-                if nd < dist[yy, xx]:
-                    dist[yy, xx] = nd
-                    heapq.heappush(heap, (nd, yy, xx))
-    return math.inf
+    if not free[sy, sx]:  # the robot's centre may sit in the clearance band: start from it anyway
+        free = free.copy()
+        free[sy, sx] = True
+        grid = build_cost_grid(np.where(free, FREE, OCCUPIED).astype(np.int8), origin_xy, resolution, 0.0)
+    dist = geodesic_distance(grid, (sy, sx))
+    return float(dist[goal].min())
 
 
 def summarise(records: list[dict]) -> dict:
