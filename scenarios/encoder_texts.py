@@ -32,6 +32,51 @@ FURNITURE_NAMES: dict[str, tuple[str, ...]] = {
 }
 
 
+# More ways to describe each object (shape, material, where it lives, what it is for), so the
+# head is trained towards a wider region of the sentence space than one name and one
+# description. Written for training only; the benchmark's paraphrases are separate and checked.
+MORE_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
+    "mug": ("a ceramic drinking vessel with a handle", "a large cup for tea"),
+    "bowl": ("a round deep dish", "a kitchen bowl"),
+    "plate": ("a round flat piece of tableware", "a dish for serving a meal"),
+    "banana": ("a long yellow fruit", "a ripe banana"),
+    "apple": ("a round red or green fruit", "a fresh apple"),
+    "orange": ("a round citrus fruit with thick peel", "a sweet orange"),
+    "lemon": ("a yellow sour fruit", "a fresh lemon"),
+    "bottle": ("a tall narrow container with a cap", "a plastic bottle with a lid"),
+    "spray bottle": ("a bottle with a spray nozzle", "a plastic bottle with a pump nozzle"),
+    "can": ("a cylindrical metal container", "a sealed metal cylinder"),
+    "cereal box": ("a tall cardboard food box", "a printed cardboard carton"),
+    "pitcher": ("a jug with a spout and handle", "a serving jug"),
+    "power drill": ("a handheld electric tool", "a handheld motor tool"),
+    "hammer": ("a hand tool with a heavy head", "a heavy-headed tool"),
+    "scissors": ("a cutting tool with two blades", "a tool with finger holes"),
+    "soccer ball": ("a round ball for sport", "a black and white patterned ball"),
+    "tennis ball": ("a small round sports ball", "a yellow-green felt ball"),
+    "rubiks cube": ("a small cube puzzle with coloured faces", "a rubik's cube"),
+    "toy airplane": ("a small model aircraft", "a plastic jet"),
+    "frying pan": ("a flat pan with a long handle", "a cooking pan for the stove"),
+    "sponge": ("a soft block for cleaning", "a soft foam pad"),
+    "spatula": ("a flat kitchen tool with a handle", "a cooking utensil"),
+    "teddy bear": ("a plush bear toy", "a fluffy toy animal"),
+    "rubber duck": ("a small floating toy", "a squeaky toy"),
+    "book": ("a bound book with pages", "a paperback"),
+    "laptop": ("a portable computer with a screen", "an open laptop"),
+    "potted plant": ("a plant in a flower pot", "a leafy plant"),
+    "shoe": ("a piece of footwear", "a leather shoe"),
+    "vase": ("a decorative vessel", "a ceramic vase"),
+    "table lamp": ("a lamp with a shade", "a small electric light"),
+    "remote control": ("a small handheld controller", "a handset with buttons"),
+    "cushion": ("a soft square pillow", "a padded square cushion"),
+    "alarm clock": ("a small clock for the nightstand", "a clock that rings"),
+    "backpack": ("a bag with two straps", "a travel rucksack"),
+    "towel": ("a soft absorbent cloth", "a terry cloth"),
+    "tissue box": ("a small box of paper tissues", "a small cardboard box with a slot on top"),
+    "keyboard": ("a computer input device with keys", "a flat keyboard"),
+    "laundry basket": ("a large woven basket", "a washing basket"),
+}
+
+
 @dataclass(frozen=True)
 class TrainText:
     text: str
@@ -81,6 +126,8 @@ def training_texts() -> list[TrainText]:
                     add(t, category, colour)
         if category in descriptions:
             add(descriptions[category], category, None)
+        for t in MORE_DESCRIPTIONS.get(category, ()):
+            add(t, category, None)
     for t in BACKGROUND_TEXTS:
         add(t, BACKGROUND, None)
     return [TrainText(text, frozenset(cats), colour) for (text, colour), cats in sorted(by_text.items(), key=lambda kv: kv[0][0])]

@@ -20,6 +20,10 @@ class ModelsConfig:
     # 96 px: crops are ~30 px on their long side at 424x240, so larger inputs only add cost
     # (12.9 ms/crop at 128 px vs 6.6 ms at 96 px on 2 cores) for detail the crop does not have.
     crop_size_px: int = 96
+    # Geometric segmenters drop regions whose score (pixel shape x metric size x flatness prior,
+    # falh/models/geometric.py) is below this: they are walls, furniture faces and plane borders,
+    # and each kept mask costs one crop encoding. 0 keeps everything.
+    min_region_score: float = 0.0
     # torch intra-op threads; the target machine has 2 cores.
     torch_threads: int = 2
     # Encoded texts kept per text encoder (queries repeat; MiniLM costs ~10 ms per text).
@@ -39,6 +43,8 @@ class ModelsConfig:
     def __post_init__(self) -> None:
         if not 32 <= self.crop_size_px <= 512:
             raise FalhError(f"perception.models.crop_size_px must be in [32, 512], got {self.crop_size_px}")
+        if not 0.0 <= self.min_region_score <= 1.0:
+            raise FalhError(f"perception.models.min_region_score must be in [0, 1], got {self.min_region_score}")
         if self.torch_threads < 1:
             raise FalhError("perception.models.torch_threads must be >= 1")
         if self.text_cache_size < 0:

@@ -351,13 +351,15 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
 class GeometricBoxProposer:
     def __init__(self, config: PerceptionConfig) -> None:
         self.min_area = config.min_mask_area_px
+        self.min_score = config.models.min_region_score
 
     def propose(self, frame: RGBDFrame) -> BoxSet:
         geometry = GEOMETRY.get(frame, self.min_area)
         if geometry.empty:
             return BoxSet.empty()
         boxes, scores = _island_boxes(geometry, frame.shape, self.min_area)
-        return BoxSet(boxes, scores)
+        keep = scores >= self.min_score
+        return BoxSet(boxes[keep], scores[keep])
 
 
 class DepthBoxSegmenter:
@@ -396,6 +398,7 @@ class ColourGeometricSegmenter:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.min_area = config.min_mask_area_px
+        self.min_score = config.models.min_region_score
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1.0)
 
     def _colour_labels(self, rgb: np.ndarray, where: np.ndarray) -> np.ndarray:
@@ -437,8 +440,10 @@ class ColourGeometricSegmenter:
                 if area < self.min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
                     continue
                 border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
-                masks.append(comp == label)
-                scores.append(0.5 * objectness(area, bw, bh, border) * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y))
+                score = 0.5 * objectness(area, bw, bh, border) * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y)
+                if score >= self.min_score:
+                    masks.append(comp == label)
+                    scores.append(score)
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))

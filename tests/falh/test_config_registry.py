@@ -12,6 +12,17 @@ def test_presets_build_and_differ_from_default():
     assert preset("default") == FalhConfig()
 
 
+BACKENDS = ("box_proposer", "box_segmenter", "full_segmenter", "image_encoder", "text_encoder", "detector")
+
+
+def test_the_default_pipeline_is_the_embedded_models_never_test_doubles():
+    default = FalhConfig().perception
+    assert preset("embedded").perception == default
+    assert not any(getattr(default, name).startswith("test-") for name in BACKENDS)
+    doubles = preset("test-doubles").perception
+    assert all(getattr(doubles, name).startswith("test-") for name in BACKENDS)
+
+
 def test_overrides_by_name_and_int_to_float():
     cfg = config_from_dict({"memory": {"cell_size_m": 1, "yaw_bins": 4}, "fine_search": {"lift": {"erode_px": 2}}})
     assert cfg.memory.cell_size_m == 1.0 and cfg.memory.yaw_bins == 4 and cfg.fine_search.lift.erode_px == 2

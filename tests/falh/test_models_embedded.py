@@ -92,3 +92,30 @@ def test_a_box_on_a_floor_is_segmented(pipeline):
     truth[50:70, 70:94] = True
     ious = [(m & truth).sum() / (m | truth).sum() for m in result.masks]
     assert ious and max(ious) > 0.7
+
+
+def test_flat_faces_score_below_curved_objects():
+    """The geometric prior: a raised flat slab (a furniture face) ranks below a dome of the same
+    footprint (an object), seen from 1 m above a floor."""
+    from falh.models.geometric import GeometricBoxProposer
+
+    h, w = 240, 424
+    fx = 240.0
+    K = np.array([[fx, 0, w / 2 - 0.5], [0, fx, h / 2 - 0.5], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = 1.0
+    depth = np.full((h, w), 1.0, np.float32)
+    rgb = np.full((h, w, 3), (150, 120, 90), np.uint8)
+    vs, us = np.mgrid[0:h, 0:w]
+    dome = (us - 100.0) ** 2 + (vs - 120.0) ** 2 < 30.0 ** 2
+    depth[dome] = 1.0 - 0.12 * np.sqrt(1.0 - ((us[dome] - 100.0) ** 2 + (vs[dome] - 120.0) ** 2) / 30.0 ** 2)
+    slab = (np.abs(us - 320) < 27) & (np.abs(vs - 120) < 27)
+    depth[slab] = 0.9
+    rgb[dome | slab] = (200, 30, 30)
+    boxes = GeometricBoxProposer(EMBEDDED_PERCEPTION).propose(RGBDFrame(rgb, depth, K, T, 0.0))
+    centres = (boxes.boxes[:, 0] + boxes.boxes[:, 2]) / 2
+    dome_score = boxes.scores[np.abs(centres - 100) < 10]
+    slab_score = boxes.scores[np.abs(centres - 320) < 10]
+    assert len(dome_score) == 1 and len(slab_score) == 1
+    assert dome_score[0] > 2 * slab_score[0]

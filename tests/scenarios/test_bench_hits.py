@@ -1,0 +1,30 @@
+"""The retrieval bench's hit rule, as the issue defines it: a ranked mask is a hit when it covers
+>= 0.5 of the target's area; the strict variant also needs >= 0.5 of the mask on the target."""
+import numpy as np
+
+from scenarios.bench_perception import _hits
+
+
+def _mask(y0, y1, x0, x1, shape=(20, 20)):
+    m = np.zeros(shape, bool)
+    m[y0:y1, x0:x1] = True
+    return m
+
+
+def test_a_large_mask_over_the_target_is_a_hit_but_not_a_strict_one():
+    target = _mask(5, 9, 5, 9)  # 16 px
+    table = _mask(0, 20, 0, 20)  # covers all of it, but only 4 % of it is the target
+    half = _mask(5, 7, 5, 9)  # exactly half of the target
+    sliver = _mask(5, 6, 5, 9)  # a quarter
+    order = np.arange(1)
+    assert _hits(table[None], order, [target], 1) and not _hits(table[None], order, [target], 1, strict=True)
+    assert _hits(half[None], order, [target], 1, strict=True)
+    assert not _hits(sliver[None], order, [target], 1)
+
+
+def test_only_the_top_k_ranked_masks_count():
+    target = _mask(5, 9, 5, 9)
+    masks = np.stack([_mask(12, 16, 12, 16), _mask(0, 2, 0, 2), target])
+    assert not _hits(masks, np.array([0, 1, 2]), [target], 2)
+    assert _hits(masks, np.array([0, 1, 2]), [target], 3)
+    assert _hits(masks, np.array([2, 0, 1]), [target], 1)
