@@ -27,18 +27,18 @@ from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
 from robot_sim.errors import SimError
 from robot_sim.world.assets import CATEGORIES, COLOURS
 
-DATA_VERSION = 3
+DATA_VERSION = 4
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     seed: int = 0
-    n_train_apartments: int = 32
+    n_train_apartments: int = 64  # val top-1 0.55 -> 0.61 from 32 to 64 (seed 145 has no layout)
     n_val_apartments: int = 6
     data: CropDataConfig = field(default_factory=CropDataConfig)
     crop_size_px: int = ModelsConfig.crop_size_px
     hidden: int = 512  # 0 = a linear head
-    epochs: int = 6  # 20-50 s an epoch on 2 shared cores
+    epochs: int = 20  # 6-15 s an epoch on 2 shared cores; train top-1 ~1.0 by then
     batch: int = 256
     lr: float = 2e-3
     weight_decay: float = 1e-4

@@ -22,8 +22,10 @@ class ModelsConfig:
     crop_size_px: int = 96
     # Geometric segmenters drop regions whose score (pixel shape x metric size x flatness prior,
     # falh/models/geometric.py) is below this: they are walls, furniture faces and plane borders,
-    # and each kept mask costs one crop encoding. 0 keeps everything.
-    min_region_score: float = 0.0
+    # and each kept mask costs one crop encoding. 0.05 (tuned on benchmark seeds 4-11, never on
+    # the reported 0-3): 15.3 -> 9.4 masks per frame, and retrieval no worse (top-3 0.756 ->
+    # 0.775: fewer distractors). 0 keeps everything.
+    min_region_score: float = 0.05
     # torch intra-op threads; the target machine has 2 cores.
     torch_threads: int = 2
     # Encoded texts kept per text encoder (queries repeat; MiniLM costs ~10 ms per text).
