@@ -69,7 +69,8 @@ def square_resize(crop: np.ndarray, size: int) -> np.ndarray:
 class _Once:
     """Process-wide lazily loaded models: loading twice costs seconds and ~100 MB each."""
 
-    _lock = threading.Lock()
+    # Re-entrant: a builder may itself get another model (the traced backbone wraps the loaded one).
+    _lock = threading.RLock()
     _cache: dict[tuple, object] = {}
 
     @classmethod
