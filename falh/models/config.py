@@ -26,8 +26,10 @@ class ModelsConfig:
     # the reported 0-3): 15.3 -> 9.4 masks per frame, and retrieval no worse (top-3 0.756 ->
     # 0.775: fewer distractors). 0 keeps everything.
     min_region_score: float = 0.05
-    # torch intra-op threads; the target machine has 2 cores.
-    torch_threads: int = 2
+    # torch intra-op threads. 1, although the target machine has 2 cores: the simulator, the
+    # memory thread and other processes share them, and an oversubscribed 2-thread torch spins
+    # (measured at load 5 on 2 cores: 126 ms to encode a frame's crops with 1 thread, 1410 ms with 2).
+    torch_threads: int = 1
     # Encoded texts kept per text encoder (queries repeat; MiniLM costs ~10 ms per text).
     text_cache_size: int = 4096
     # Real-model backends: a local directory saved by `save_pretrained`, or a hub name when the

@@ -95,25 +95,6 @@ def _load_backbone(threads: int):
     return model.eval()
 
 
-def _pooled_features_module(threads: int, crop_size: int):
-    """The backbone's pooled-feature path traced and frozen by TorchScript: batch norms fold
-    into the convolutions (~25 % faster on 2 cores; outputs equal to ~2e-5)."""
-    torch = _torch(threads)
-    model = _Once.get(("effnet", threads), lambda: _load_backbone(threads))
-
-    class Pooled(torch.nn.Module):
-        def __init__(self, net) -> None:
-            super().__init__()
-            self.net = net
-
-        def forward(self, x):
-            return self.net.extract_features(x).mean(dim=(2, 3))
-
-    example = torch.zeros(2, 3, crop_size, crop_size)
-    with torch.inference_mode():
-        return torch.jit.freeze(torch.jit.trace(Pooled(model).eval(), example))
-
-
 class EfficientNetBackbone:
     """Frozen ImageNet EfficientNet-Lite0, globally average-pooled 1280-d features."""
 
@@ -121,7 +102,7 @@ class EfficientNetBackbone:
         self.crop_size = crop_size
         self.threads = threads
         self.batch = batch
-        self._model = _Once.get(("effnet-pooled", threads, crop_size), lambda: _pooled_features_module(threads, crop_size))
+        self._model = _Once.get(("effnet", threads), lambda: _load_backbone(threads))
 
     def preprocess(self, crops: Sequence[np.ndarray]) -> np.ndarray:
         batch = np.stack([square_resize(np.asarray(c, np.uint8), self.crop_size) for c in crops]).astype(np.float32)
@@ -135,7 +116,7 @@ class EfficientNetBackbone:
         with torch.inference_mode():
             for start in range(0, len(crops), self.batch):
                 x = torch.from_numpy(self.preprocess(crops[start:start + self.batch]))
-                out.append(self._model(x).numpy())
+                out.append(self._model.extract_features(x).mean(dim=(2, 3)).numpy())
         return np.concatenate(out).astype(np.float32)
 
 
