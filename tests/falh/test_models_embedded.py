@@ -74,17 +74,18 @@ def test_black_and_depthless_frames_yield_no_masks(pipeline):
         assert len(FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(frame)) == 0
 
 
-def test_a_box_on_a_floor_is_segmented(pipeline):
-    """A small box on a floor plane seen from 1 m up, in a 424x240 frame: one mask over it."""
-    h, w = 240, 424
-    fx = 120.0
+def _floor_from_above(fx: float, h: int = 240, w: int = 424):
+    """A 424x240 camera looking straight down at a floor 1 m below (optical z = -world z)."""
     K = np.array([[fx, 0, w / 2 - 0.5], [0, fx, h / 2 - 0.5], [0, 0, 1]])
-    # Camera looking straight down from z = 1 m: optical z = -world z.
     T = np.eye(4)
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])
     T[2, 3] = 1.0
-    depth = np.full((h, w), 1.0, np.float32)
-    rgb = np.full((h, w, 3), (150, 120, 90), np.uint8)
+    return h, w, K, T, np.full((h, w, 3), (150, 120, 90), np.uint8), np.full((h, w), 1.0, np.float32)
+
+
+def test_a_box_on_a_floor_is_segmented(pipeline):
+    """A small box on a floor plane seen from 1 m up, in a 424x240 frame: one mask over it."""
+    h, w, K, T, rgb, depth = _floor_from_above(fx=120.0)
     depth[50:70, 70:94] = 0.8
     rgb[50:70, 70:94] = (200, 30, 30)
     result = pipeline(RGBDFrame(rgb, depth, K, T, 0.0))
@@ -99,14 +100,7 @@ def test_flat_faces_score_below_curved_objects():
     footprint (an object), seen from 1 m above a floor."""
     from falh.models.geometric import GeometricBoxProposer
 
-    h, w = 240, 424
-    fx = 240.0
-    K = np.array([[fx, 0, w / 2 - 0.5], [0, fx, h / 2 - 0.5], [0, 0, 1]])
-    T = np.eye(4)
-    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
-    T[2, 3] = 1.0
-    depth = np.full((h, w), 1.0, np.float32)
-    rgb = np.full((h, w, 3), (150, 120, 90), np.uint8)
+    h, w, K, T, rgb, depth = _floor_from_above(fx=240.0)
     vs, us = np.mgrid[0:h, 0:w]
     dome = (us - 100.0) ** 2 + (vs - 120.0) ** 2 < 30.0 ** 2
     depth[dome] = 1.0 - 0.12 * np.sqrt(1.0 - ((us[dome] - 100.0) ** 2 + (vs[dome] - 120.0) ** 2) / 30.0 ** 2)
