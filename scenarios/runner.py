@@ -138,6 +138,8 @@ class EpisodeRunner:
         session = RobotSession(rig, navigator_config_for(rig.config, deterministic=self.config.deterministic),
                                control_period_s=self.config.control_period_s, keyframes=self.config.keyframes)
         self.apt, self.session, self.fine, self.cfg, self.memory = apt, session, fine, cfg, memory
+        self._during: list[EventSpec] = []  # this query's events still to fire
+        self._query_t0 = 0.0
         self.moved: set[str] = set()  # objects moved / added after exploration
         self.removed: set[str] = set()
         self.log = log
@@ -237,7 +239,7 @@ class EpisodeRunner:
         truth = self._truth(spec, start_true)
         measures.reset(truth)
         session.on_true_pose = measures.update
-        self._during = [e for e in self.scenario.events_at("during_query", index)]
+        self._during = self.scenario.events_at("during_query", index)
         self._query_t0 = t0
         query = Query(text=spec.text) if spec.text is not None else Query(
             image=render_reference(spec.image.category, spec.image.variant, spec.image.seed))
@@ -369,7 +371,7 @@ class EpisodeRunner:
 
     # ---- per-tick hooks ---------------------------------------------------------------------
     def _on_tick(self, session: RobotSession) -> None:
-        if getattr(self, "_during", None):
+        if self._during:
             now = session.sim_time - self._query_t0
             due = [e for e in self._during if now >= e.after_s]
             if due:

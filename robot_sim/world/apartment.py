@@ -256,7 +256,7 @@ class Apartment:
             size = hi - lo
             if size[2] > support.clear_height:
                 return None
-            area = support.rect.shrink(0.0)
+            area = support.rect
             if area.width < size[0] or area.height < size[1]:
                 return None
             cx = rng.uniform(area.xmin + size[0] / 2, area.xmax - size[0] / 2)
