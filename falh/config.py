@@ -130,11 +130,22 @@ class FineSearchConfig:
     # tau = 0.15 (the reference's acceptance cosine): text-image cosines of CLIP-like encoders
     # rarely exceed ~0.35, so a higher tau rejects true matches.
     tau: float = 0.15
+    # Reference-image queries compare two image features, whose cosines run far higher than
+    # text-image ones (a different object of the same look scores ~0.5), so they get their own tau.
+    tau_image: float = 0.5
+    # A view this sure ends the search at once; an accepted view below it is kept as a possible
+    # goal while the remaining candidates are checked, and the best of them is taken at the end.
+    # tau alone cannot separate a true match from the first plausible distractor.
+    confident_text: float = 0.45
+    confident_image: float = 0.8
     lift: LiftConfig = field(default_factory=LiftConfig)
 
     def __post_init__(self) -> None:
         _check(0.0 <= self.detector_confidence <= 1.0, "fine_search.detector_confidence", "must be in [0, 1]")
-        _check(-1.0 <= self.tau <= 1.0, "fine_search.tau", "must be in [-1, 1] (a cosine)")
+        for name in ("tau", "tau_image", "confident_text", "confident_image"):
+            _check(-1.0 <= getattr(self, name) <= 1.0, f"fine_search.{name}", "must be in [-1, 1] (a cosine)")
+        _check(self.confident_text >= self.tau, "fine_search.confident_text", "must be >= tau")
+        _check(self.confident_image >= self.tau_image, "fine_search.confident_image", "must be >= tau_image")
 
 
 @dataclass(frozen=True)

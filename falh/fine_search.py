@@ -53,6 +53,7 @@ class FineResult:
     path: str  # PATH_DETECTOR or PATH_PROMPT_FREE
     mask: np.ndarray | None
     goal: Goal3D | None
+    confident: bool = False  # score >= the confident threshold: no need to look further
 
 
 def back_project(mask: np.ndarray, depth: np.ndarray, K: np.ndarray, depth_min: float, depth_max: float) -> np.ndarray:
@@ -139,25 +140,57 @@ class FineSearch:
         masks = check_masks(self.pipeline.box_segmenter.segment_boxes(frame, confident), frame.shape, "box segmenter")
         return masks[masks.reshape(len(masks), -1).any(axis=1)]
 
-    def search(self, frame: RGBDFrame, query: QueryLike) -> FineResult:
-        encoded = encode_query(query, self.pipeline.image_encoder, self.text_encoder)
-        masks, path = np.zeros((0, *frame.shape), bool), PATH_PROMPT_FREE
-        if encoded.query.is_text:
+    def _masks(self, frame: RGBDFrame, encoded, prompt_free_only: bool = False) -> tuple[np.ndarray, np.ndarray, str]:
+        """The paper's two pathways: confident detector boxes for a text query, else prompt-free masks."""
+        if encoded.query.is_text and not prompt_free_only:
             masks = self._detector_masks(frame, encoded.query.text)
             if len(masks):
-                path = PATH_DETECTOR
-                features = self.pipeline.encode_masks(frame, masks)
-        if not len(masks):
-            result = self.pipeline(frame)
-            masks, features = result.masks, result.features
+                return masks, self.pipeline.encode_masks(frame, masks), PATH_DETECTOR
+        result = self.pipeline(frame)
+        return result.masks, result.features, PATH_PROMPT_FREE
+
+    def search(self, frame: RGBDFrame, query: QueryLike) -> FineResult:
+        encoded = encode_query(query, self.pipeline.image_encoder, self.text_encoder)
+        masks, features, path = self._masks(frame, encoded)
         if not len(masks):
             return FineResult(False, REASON_NO_MASK, float("nan"), path, None, None)
         sims = features @ encoded.vector
         best = int(np.argmax(sims))
         score = float(sims[best])
-        if score < self.config.tau:
+        is_text = encoded.query.is_text
+        if score < (self.config.tau if is_text else self.config.tau_image):
             return FineResult(False, REASON_BELOW_TAU, score, path, masks[best], None)
         points = lift_mask(masks[best], frame, self.config.lift)
-        if len(points) == 0:
-            return FineResult(False, REASON_NO_DEPTH, score, path, masks[best], None)
-        return FineResult(True, None, score, path, masks[best], make_goal(points, score, masks[best]))
+        goal = make_goal(points, score, masks[best]) if len(points) else None
+        return self._decide(is_text, score, path, masks[best], goal)
+
+    def verify_near(self, frame: RGBDFrame, query: QueryLike, near_xyz, radius_m: float, max_masks: int = 5) -> FineResult:
+        """Re-score one possible goal from a new (usually closer) view, by the same pathways as
+        search(): the best mask whose lifted AABB centre lies within radius_m of near_xyz (masks
+        elsewhere in the frame are other objects). Also gives a goal lifted from close by."""
+        encoded = encode_query(query, self.pipeline.image_encoder, self.text_encoder)
+        near = np.asarray(near_xyz, dtype=float)
+        for prompt_free_only in ((False, True) if encoded.query.is_text else (True,)):
+            masks, features, path = self._masks(frame, encoded, prompt_free_only)
+            if not len(masks):
+                continue
+            sims = features @ encoded.vector
+            for i in np.argsort(-sims, kind="stable")[:max_masks]:
+                points = lift_mask(masks[i], frame, self.config.lift)
+                if len(points) == 0:
+                    continue
+                goal = make_goal(points, float(sims[i]), masks[i])
+                if np.linalg.norm(goal.aabb_center - near) <= radius_m:
+                    return self._decide(encoded.query.is_text, float(sims[i]), path, masks[i], goal)
+            if path == PATH_PROMPT_FREE:
+                break
+        return FineResult(False, REASON_NO_MASK, float("nan"), PATH_PROMPT_FREE, None, None)
+
+    def _decide(self, is_text: bool, score: float, path: str, mask: np.ndarray, goal: Goal3D | None) -> FineResult:
+        tau = self.config.tau if is_text else self.config.tau_image
+        if score < tau:
+            return FineResult(False, REASON_BELOW_TAU, score, path, mask, None)
+        if goal is None:
+            return FineResult(False, REASON_NO_DEPTH, score, path, mask, None)
+        confident = score >= (self.config.confident_text if is_text else self.config.confident_image)
+        return FineResult(True, None, score, path, mask, goal, confident)

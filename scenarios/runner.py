@@ -9,6 +9,7 @@ true pose, free-space grid) is read by the scoring code alone.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -18,14 +19,14 @@ from typing import Callable
 import numpy as np
 
 from falh.config import preset as falh_preset
-from falh.fine_search import FineSearch
+from falh.fine_search import FineResult, FineSearch
 from falh.frames import RGBDFrame
 from falh.geometry import Pose2D as FalhPose2D
 from falh.localize import CoarseLocalizer, Query
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
-from navigation.candidate_goal import candidate_goal
+from navigation.candidate_goal import CandidateGoalConfig, candidate_goal
 from navigation.errors import NavigationError
 from navigation.exploration import EXPLORERS, ExplorationSession
 from navigation.types import Pose2D
@@ -33,7 +34,7 @@ from robot_sim.errors import SimError
 from robot_sim.robot.rig import Rig, rig_preset
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
-from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets
+from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, point_to_aabb
 from scenarios.reference_images import render_reference
 from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
 from scenarios.spec import EventSpec, QuerySpec, Scenario
@@ -49,9 +50,19 @@ class RunnerConfig:
     keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
     look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
-    approach_distance_m: float = 0.75  # stop this far from the goal, well inside the 1.5 m success radius
+    approach_distance_m: float = 0.75  # already this close: just turn to face the goal
+    # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
+    # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
+    approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(
+        max_radius_m=1.3, target_free_radius_m=0.7))
+    # Tried in turn when the planner refuses a pose (the map's clearance test is stricter than
+    # the ring search's): nearer poses first.
+    approach_min_view_m: tuple[float, ...] = (0.45, 0.75, 1.0)
     log_period_s: float = 0.5  # Rerun stream rate (sim time)
     max_candidates_visited: int = 8
+    # Sim seconds kept back from the query's limit to approach and re-check the possible goals.
+    final_approach_reserve_s: float = 45.0
+    same_goal_m: float = 0.5  # a close-up mask this near the chosen goal is the same object
 
 
 @dataclass
@@ -248,9 +259,10 @@ class EpisodeRunner:
         self._event_text(f"query {index}: {label}")
         outcome = QueryOutcome()
         visited: set = set()
-        visits = 0
+        visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
+        possible: list = []  # (accepted fine result, its visit record): goals to choose from
         reason = "no memory entries"
-        while session.sim_time < deadline and visits < self.config.max_candidates_visited:
+        while session.sim_time < deadline - self.config.final_approach_reserve_s and len(visits) < self.config.max_candidates_visited:
             self.thread.flush()
             pose = session.sense()
             plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited)
@@ -260,38 +272,47 @@ class EpisodeRunner:
                 break
             cand = plan.candidates[0]
             visited.add(cand.key)
-            visits += 1
+            visit = {"cell": [int(k) for k in cand.key[:2]], "coarse_score": round(float(cand.score), 4)}
+            visits.append(visit)
             goal = self._reachable_view(cand, pose)
             if goal is None:
-                reason = "no reachable pose sees the candidate"
+                visit["status"] = reason = "no reachable pose sees the candidate"
                 continue
-            status, why = session.drive_to(goal, deadline)
+            status, why = session.drive_to(goal, deadline - self.config.final_approach_reserve_s)
             if status != "reached":
-                reason = f"candidate {visits}: navigation {status} ({why})"
+                visit["status"] = reason = f"navigation {status} ({why})"
                 if status == "timeout":
                     break
                 continue
             found = self._look_around(encoded, deadline)
-            if found is None:
-                reason = f"candidate {visits}: fine search rejected every view"
+            visit["status"] = "looked"
+            visit["fine_score"] = None if found is None or not math.isfinite(found.score) else round(found.score, 4)
+            if found is None or not found.accepted:
                 continue
-            outcome.goal_xyz = tuple(float(v) for v in found.goal.aabb_center)
-            self._log_goal(found, label)
-            self._approach(found.goal.aabb_center, deadline)
-            reason = "goal reached"
-            break
+            visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
+            possible.append((found, visit))
+            if found.confident:
+                break
         else:
-            if session.sim_time >= deadline:
+            if len(visits) >= self.config.max_candidates_visited:
+                reason = f"checked {len(visits)} candidates"
+            else:
                 reason = "time limit"
-            elif visits >= self.config.max_candidates_visited:
-                reason = f"gave up after {visits} candidates"
+        final = self._choose_goal(possible, encoded, deadline)
+        if final is not None:
+            outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
+            self._log_goal(final, label)
+            reason = ("confident match" if final.confident else
+                      f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
+        elif visits:
+            reason = f"fine search accepted no view at {len(visits)} candidates; last: {reason}"
         session.stop()
         session.on_true_pose = None
         final_true = session.rig.true_pose()[:2, 3]
         outcome.final_xy = (float(final_true[0]), float(final_true[1]))
         outcome.stopped = True
         outcome.time_s = session.sim_time - t0
-        outcome.candidates_visited = visits
+        outcome.candidates_visited = len(visits)
         outcome.memory_bytes = self.memory.nbytes
         outcome.perception_fps = self.thread.stats.ingest_hz
         outcome.reason = reason
@@ -305,7 +326,7 @@ class EpisodeRunner:
         record = {"episode": self.episode_id, "query_index": index, "query": label, "kind": spec.kind,
                   "target": spec.target.object or spec.target.category, "relocated": truth.relocated,
                   **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
-                  "reason": reason}
+                  "reason": reason, "visits": self._score_visits(visits, truth)}
         if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):
             record["shortest_path_m"] = None
         self._event_text(f"query {index} {'SUCCESS' if record['success'] else 'FAILURE'}: {reason}",
@@ -314,6 +335,23 @@ class EpisodeRunner:
             for key in ("success", "spl", "candidates_visited", "time_s"):
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
+
+    def _choose_goal(self, possible: list, encoded, deadline: float):
+        """The possible goal with the best fine-search score over every candidate visited (the
+        first view above tau is often a distractor), approached, then re-checked from close by
+        for a goal lifted from a nearer, larger view. Close-up scores only refine the goal: on
+        our renders they ran lower for true and false matches alike, so they do not re-rank."""
+        if not possible:
+            return None
+        found, visit = max(possible, key=lambda p: p[0].score)
+        visit["approach"] = self._approach(found.goal.aabb_center, deadline)
+        frame = self.session.wait_for_fresh_frame(deadline)
+        close = None if frame is None else self.fine.verify_near(_rgbd(frame), encoded, found.goal.aabb_center,
+                                                                  self.config.same_goal_m)
+        visit["close_score"] = round(close.score, 4) if close is not None and close.accepted else None
+        if close is None or not close.accepted:
+            return found
+        return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident)
 
     def _reachable_view(self, cand, robot: Pose2D) -> Pose2D | None:
         grid = self.session.nav.map.cost_grid()
@@ -338,36 +376,49 @@ class EpisodeRunner:
                 self.log.rl.set_time(self.log.rec, self.session.sim_time)
                 masks = result.mask[None] if result.mask is not None else None
                 self.log.rl.log_camera(self.log.rec, frame.K, frame.T_world_cam_est, frame.rgb, frame.depth, masks)
-            if result.accepted and (best is None or result.score > best.score):
+            if best is None or _better(result, best):
                 best = result
-                break  # the paper accepts the first view that passes tau
+            if result.confident:
+                break  # sure enough: the rest of the sweep cannot change the decision
         return best
 
-    def _approach(self, goal_xyz, deadline: float) -> None:
-        """Drive to a pose approach_distance from the goal, facing it; stay put if that fails."""
+    def _approach(self, goal_xyz, deadline: float) -> str:
+        """Drive to the reachable free pose nearest the goal (at least min_view from it) with a line
+        of sight to it, facing it. A ring search around the goal, not around the robot: a sofa
+        cushion's straight-line approach pose is usually inside the sofa."""
         pose = self.session.pose()
         gx, gy = float(goal_xyz[0]), float(goal_xyz[1])
-        d = math.hypot(gx - pose.x, gy - pose.y)
-        if d <= self.config.approach_distance_m + 0.15:
+        if math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
-            return
-        grid = self.session.nav.map.cost_grid()
-        try:
-            goal = candidate_goal(grid, Pose2D(pose.x, pose.y, math.atan2(gy - pose.y, gx - pose.x)), pose, look_at_xy=(gx, gy))
-        except NavigationError:
-            return
-        ux, uy = (pose.x - gx) / d, (pose.y - gy) / d
-        target = Pose2D(gx + ux * self.config.approach_distance_m, gy + uy * self.config.approach_distance_m,
-                        math.atan2(-uy, -ux))
-        for candidate in (target, goal.pose):
-            if candidate is None:
+            return "already close"
+        status, why = "unreachable", "no approach pose"
+        for min_view in self.config.approach_min_view_m:
+            grid = self.session.nav.map.cost_grid()
+            cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view)
+            goal = candidate_goal(grid, Pose2D(gx, gy, 0.0), self.session.pose(), look_at_xy=(gx, gy), config=cfg)
+            if goal.pose is None:
+                why = goal.reason
                 continue
             try:
-                status, _ = self.session.drive_to(candidate, deadline)
-            except NavigationError:
+                status, why = self.session.drive_to(goal.pose, deadline)
+            except NavigationError as exc:  # the planner's map refuses this pose: try the next ring
+                status, why = "refused", str(exc)
                 continue
             if status == "reached":
-                return
+                return "reached"
+            if status == "timeout":
+                break
+        # The robot stays where it got to, facing the goal.
+        pose = self.session.pose()
+        self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
+        return f"{status}: {why}"
+
+    def _score_visits(self, visits: list[dict], truth: QueryTruth) -> list[dict]:
+        """Scoring side: how far each visit's possible goal was from the nearest target AABB."""
+        for v in visits:
+            if "goal_xyz" in v and truth.target_aabbs:
+                v["goal_error_m"] = round(min(point_to_aabb(v["goal_xyz"], a) for a in truth.target_aabbs), 3)
+        return visits
 
     # ---- per-tick hooks ---------------------------------------------------------------------
     def _on_tick(self, session: RobotSession) -> None:
@@ -425,6 +476,13 @@ class EpisodeRunner:
             g = found.goal
             self.log.rl.set_time(self.log.rec, self.session.sim_time)
             self.log.rl.log_goal(self.log.rec, g.points, g.aabb_min, g.aabb_max, f"{label} ({g.score:.2f})")
+
+
+def _better(a, b) -> bool:
+    """Accepted views beat rejected ones; then the higher similarity wins."""
+    if a.accepted != b.accepted:
+        return a.accepted
+    return math.isfinite(a.score) and (not math.isfinite(b.score) or a.score > b.score)
 
 
 def _rgbd(frame) -> RGBDFrame:

@@ -18,7 +18,8 @@ import yaml
 from robot_sim.world import ApartmentConfig, assets, build_apartment
 
 SUITES = Path(__file__).resolve().parents[1] / "scenarios"
-STATIC = [(101, "two_room"), (102, "studio"), (103, "corridor"), (104, "two_room"), (105, "studio")]
+# Seeds 300+: never used to train the image head (scenarios.encoder_data.TRAIN_SEEDS is 100-163).
+STATIC = [(301, "two_room"), (302, "studio"), (303, "corridor"), (304, "two_room"), (305, "studio")]
 DYNAMIC = [(201, "two_room"), (202, "studio"), (203, "corridor"), (204, "two_room"), (205, "studio")]
 QUERIES_PER_EPISODE = 10
 KINDS = ["name", "name", "synonym", "colour", "description", "image", "name", "colour", "synonym", "image"]

@@ -187,7 +187,8 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
             if z0 > RAISED_PLANE_M:
                 raised |= on
     vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
-    azimuth = np.arctan2(n[..., 1], n[..., 0])
+    # Pixels without a normal are NaN; they are never `vertical`, so any bin will do for them.
+    azimuth = np.nan_to_num(np.arctan2(n[..., 1], n[..., 0]))
     abin = np.floor((azimuth + np.pi) / (2 * np.pi) * AZIMUTH_BINS).astype(np.int64) % AZIMUTH_BINS
     counts = np.bincount(abin[vertical], minlength=AZIMUTH_BINS)
     for b in np.flatnonzero(counts >= min_count):

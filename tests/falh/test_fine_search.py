@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from falh.config import TEST_DOUBLES_PERCEPTION, FalhConfig, FineSearchConfig, LiftConfig
+from falh.errors import FalhError
 from falh.fine_search import (
     PATH_DETECTOR, PATH_PROMPT_FREE, REASON_BELOW_TAU, REASON_NO_DEPTH, REASON_NO_MASK, FineSearch,
     back_project, largest_cluster, lift_mask,
@@ -112,3 +113,29 @@ def test_rejections_say_why():
     blind = RGBDFrame(no_depth.rgb, depth, no_depth.K, no_depth.T_world_cam, 0.0)
     result = _search().search(blind, "red")
     assert result.reason == REASON_NO_DEPTH and result.score >= 0.15 and result.goal is None
+
+
+def test_confidence_and_image_tau_are_separate_thresholds():
+    frame = two_objects()
+    either = "a red or blue box"  # cosine 0.71 with each box in the test doubles' space
+    assert _search(confident_text=0.7).search(frame, either).confident
+    possible = _search(confident_text=0.8).search(frame, either)
+    assert possible.accepted and not possible.confident  # a possible goal, not the end of the search
+    crop = np.empty((8, 8, 3), np.uint8)
+    crop[:, :4], crop[:, 4:] = PALETTE["blue"], PALETTE["red"]  # cosine 0.71 with each box
+    assert _search(tau_image=0.7).search(frame, Query(image=crop)).accepted
+    strict = _search(tau=0.15, tau_image=0.8).search(frame, Query(image=crop))
+    assert not strict.accepted and strict.reason == REASON_BELOW_TAU  # the text tau does not apply to images
+
+
+def test_verify_near_scores_only_the_object_at_the_goal():
+    frame = two_objects()  # red centre ~(2, 0.67, 1), blue ~(3, -0.5, 1.1)
+    search = _search()
+    at_red = search.verify_near(frame, "the red box", [2.0, 0.67, 1.0], radius_m=0.5)
+    assert at_red.accepted and at_red.goal.centroid == pytest.approx([2.0, 2 * 20 / 60, 1.0], abs=1e-6)
+    at_blue = search.verify_near(frame, "the red box", at_red.goal.centroid + [1.0, -1.17, 0.0], radius_m=0.5)
+    assert not at_blue.accepted  # the red box elsewhere in the view does not vouch for the blue one
+    nowhere = search.verify_near(frame, "the red box", [9.0, 9.0, 0.0], radius_m=0.5)
+    assert nowhere.reason == REASON_NO_MASK and nowhere.goal is None
+    with pytest.raises(FalhError):
+        FineSearchConfig(tau=0.3, confident_text=0.2)
