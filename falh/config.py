@@ -131,8 +131,9 @@ class FineSearchConfig:
     # rarely exceed ~0.35, so a higher tau rejects true matches.
     tau: float = 0.15
     # Reference-image queries compare two image features, whose cosines run far higher than
-    # text-image ones (a different object of the same look scores ~0.5), so they get their own tau.
-    tau_image: float = 0.5
+    # text-image ones (other objects score 0.3-0.6, the target ~0.45-0.7 with the embedded
+    # encoder), so they get their own tau; the runner takes the best possible goal anyway.
+    tau_image: float = 0.4
     # A view this sure ends the search at once; an accepted view below it is kept as a possible
     # goal while the remaining candidates are checked, and the best of them is taken at the end.
     # tau alone cannot separate a true match from the first plausible distractor.

@@ -173,8 +173,12 @@ def _run_on_ray(address: str, paths: list[str], runner_config: RunnerConfig, rrd
     except ImportError:
         raise ScenarioError("--ray needs the optional extra: pip install 'falh-sim[ray]'") from None
     ray.init(address=None if address == "local" else address, ignore_reinit_error=True, log_to_driver=False)
-    remote = ray.remote(_run_one)
-    return ray.get([remote.remote(p, runner_config, rrd_dir) for p in paths])
+    # max_calls=1: a fresh worker process per episode, as locally (OMPL's RNG is process-wide).
+    remote = ray.remote(max_calls=1)(_run_one)
+    pending = [remote.remote(p, runner_config, rrd_dir) for p in paths]
+    while pending:  # yield each episode as it ends, so its records reach the JSONL at once
+        ready, pending = ray.wait(pending, num_returns=1)
+        yield ray.get(ready[0])
 
 
 def write_summary(out_dir: Path, summary: dict, records: list[dict]) -> None:

@@ -53,11 +53,13 @@ class RunnerConfig:
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
     # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
-    approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(
-        max_radius_m=1.3, target_free_radius_m=0.7))
-    # Tried in turn when the planner refuses a pose (the map's clearance test is stricter than
-    # the ring search's): nearer poses first.
-    approach_min_view_m: tuple[float, ...] = (0.45, 0.75, 1.0)
+    approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(max_radius_m=1.4))
+    # (min distance, radius around the goal where occupied cells do not block the view), tried
+    # in turn when no pose is found or the planner refuses one (the map's clearance test is
+    # stricter than the ring search's): near poses with a view first; last, any reachable pose
+    # within the success radius, since in a cramped studio furniture often hides the object's
+    # support from every free pose.
+    approach_attempts: tuple[tuple[float, float], ...] = ((0.45, 0.7), (0.75, 0.7), (1.0, 0.7), (0.45, 1.4))
     log_period_s: float = 0.5  # Rerun stream rate (sim time)
     max_candidates_visited: int = 8
     # Sim seconds kept back from the query's limit to approach and re-check the possible goals.
@@ -392,9 +394,9 @@ class EpisodeRunner:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
             return "already close"
         status, why = "unreachable", "no approach pose"
-        for min_view in self.config.approach_min_view_m:
+        for min_view, free_radius in self.config.approach_attempts:
             grid = self.session.nav.map.cost_grid()
-            cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view)
+            cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view, target_free_radius_m=free_radius)
             goal = candidate_goal(grid, Pose2D(gx, gy, 0.0), self.session.pose(), look_at_xy=(gx, gy), config=cfg)
             if goal.pose is None:
                 why = goal.reason

@@ -68,8 +68,7 @@ def test_missing_event_object_is_a_clear_error(tmp_path):
         evaluate([path], tmp_path / "out")
 
 
-def test_worker_count_does_not_change_results(tmp_path):
-    """Two short episodes with one and with two workers: identical per-query results."""
+def _two_short_episodes(tmp_path):
     import yaml
 
     files = []
@@ -80,13 +79,26 @@ def test_worker_count_does_not_change_results(tmp_path):
         path = tmp_path / f"w{seed}.yaml"
         path.write_text(yaml.safe_dump(data))
         files.append(path)
+    return files
+
+
+def _results(files, out_dir, **kwargs):
     speed_fields = {"perception_fps"}  # wall-clock speed, not a result
+    out = evaluate(files, out_dir, **kwargs)
+    return [{k: v for k, v in r.items() if k not in speed_fields} for r in out.records]
 
-    def results(workers):
-        out = evaluate(files, tmp_path / f"out{workers}", workers=workers)
-        return [{k: v for k, v in r.items() if k not in speed_fields} for r in out.records]
 
-    assert results(1) == results(2)
+def test_worker_count_does_not_change_results(tmp_path):
+    """Two short episodes with one and with two workers: identical per-query results."""
+    files = _two_short_episodes(tmp_path)
+    assert _results(files, tmp_path / "out1", workers=1) == _results(files, tmp_path / "out2", workers=2)
+
+
+def test_ray_backend_gives_the_local_results(tmp_path):
+    """The optional Ray backend (pip install 'falh-sim[ray]') on a local Ray instance."""
+    pytest.importorskip("ray")
+    files = _two_short_episodes(tmp_path)
+    assert _results(files, tmp_path / "ray", ray_address="local") == _results(files, tmp_path / "local", workers=1)
 
 
 def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
