@@ -7,15 +7,19 @@ the simulator's instance image: ground truth used for training and scoring only.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+import pybullet as pb
 
 from robot_sim.errors import SimError
 from robot_sim.world import ApartmentConfig, build_apartment
+from robot_sim.world import assets
 from robot_sim.world.apartment import Apartment
+from robot_sim.world.assets import COLOURS, PROCEDURAL_LICENCE, Part, Variant
 from scenarios.encoder_texts import BACKGROUND
 from scenarios.sim_views import NO_BODY, Lighting, SimView, ViewConfig, camera_pose, furniture_bodies, render_view, sample_pose, template_for_seed
 
@@ -42,6 +46,18 @@ class CropDataConfig:
     # Two differently jittered and augmented crops per object and view: rendering a view costs
     # ~30x more than one more crop's backbone pass.
     max_crops_per_object_view: int = 2
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    """A second, training-only pass over training apartments (its own views and rng), in which
+    trained objects are recoloured and procedural shapes of the categories whose second mesh is
+    held out are added. The world code is untouched: a seed's apartment and registry stay what
+    the tests and the closed loop see; the changes live only in this pass's own simulation."""
+    views_per_apartment: int = 20
+    targeted_fraction: float = 0.8
+    recolour_prob: float = 0.5  # per object: a random library colour (the label follows)
+    procedural_objects: int = 10  # cylinders / boxes of held-out-mesh categories per apartment
 
 
 @dataclass
@@ -129,16 +145,126 @@ def views_of(apt: Apartment, rng: np.random.Generator, n_views: int, targeted_fr
         yield render_view(apt.client, camera_pose(x, y, yaw, view_cfg, pitch), view_cfg, Lighting.random(rng))
 
 
+def _p(shape: str, size: tuple, z: float, colour: str, x: float = 0.0, y: float = 0.0, euler=(0.0, 0.0, 0.0)) -> Part:
+    return Part(shape, tuple(float(v) for v in size), (float(x), float(y), float(z)), colour, euler)
+
+
+def procedural_variant(category: str, rng: np.random.Generator) -> Variant:
+    """A random primitive-built stand-in for a category whose held-out mesh training never sees:
+    varied proportions and colours, so the head learns the category's shape class and colour
+    words rather than the one trained mesh's look. Training-only; never in the asset library."""
+    names = list(COLOURS)
+    colour = names[int(rng.integers(len(names)))]
+    other = names[int(rng.integers(len(names)))]
+    u = rng.uniform
+    if category == "can":
+        r, h = u(0.03, 0.055), u(0.07, 0.17)
+        parts = [_p("cylinder", (r, h), h / 2, colour)]
+        if rng.random() < 0.6:
+            parts.append(_p("cylinder", (r * 1.01, 0.006), h - 0.003, "silver" if rng.random() < 0.7 else other))
+        if rng.random() < 0.5:
+            parts.append(_p("cylinder", (r * 1.005, h * u(0.3, 0.6)), h / 2, other))
+    elif category == "bottle":
+        h = u(0.14, 0.26)
+        body_h = h * u(0.6, 0.75)
+        if rng.random() < 0.6:
+            r = u(0.025, 0.045)
+            parts = [_p("cylinder", (r, body_h), body_h / 2, colour)]
+        else:
+            hx, hy = u(0.02, 0.045), u(0.015, 0.03)
+            r = min(hx, hy)
+            parts = [_p("box", (hx, hy, body_h / 2), body_h / 2, colour)]
+        neck_h = h - body_h
+        parts.append(_p("cylinder", (r * u(0.35, 0.6), neck_h), body_h + neck_h / 2, colour if rng.random() < 0.6 else other))
+        parts.append(_p("cylinder", (r * u(0.4, 0.65), 0.02), h + 0.01, other))
+    elif category == "spray bottle":
+        h = u(0.18, 0.28)
+        body_h = h * u(0.6, 0.75)
+        hx, hy = u(0.03, 0.055), u(0.02, 0.035)
+        parts = [_p("box", (hx, hy, body_h / 2), body_h / 2, colour) if rng.random() < 0.6
+                 else _p("cylinder", (u(0.03, 0.045), body_h), body_h / 2, colour)]
+        head = other if rng.random() < 0.7 else colour
+        neck_h = h - body_h
+        parts.append(_p("cylinder", (0.012, neck_h), body_h + neck_h / 2, head))
+        parts.append(_p("box", (u(0.025, 0.04), 0.012, 0.015), h, head, x=u(0.005, 0.02)))
+        parts.append(_p("box", (0.006, 0.008, u(0.02, 0.035)), h - 0.03, head, x=u(0.015, 0.03)))
+    elif category == "mug":
+        r, h = u(0.033, 0.05), u(0.07, 0.11)
+        parts = [_p("cylinder", (r, h), h / 2, colour),
+                 _p("cylinder", (r * 0.85, 0.003), h + 0.0005, "black" if rng.random() < 0.5 else "brown"),
+                 _p("box", (0.006, 0.006, h * 0.32), h * 0.5, colour, x=r + 0.018),
+                 _p("box", (0.012, 0.006, 0.005), h * 0.82, colour, x=r + 0.008),
+                 _p("box", (0.012, 0.006, 0.005), h * 0.18, colour, x=r + 0.008)]
+    elif category == "cereal box":
+        hx, hy, hz = u(0.015, 0.04), u(0.05, 0.1), u(0.06, 0.15)
+        parts = [_p("box", (hx, hy, hz), hz, colour)]
+        if rng.random() < 0.7:
+            parts.append(_p("box", (hx * 1.02, hy * u(0.5, 0.8), hz * u(0.3, 0.6)), hz * u(0.8, 1.2), other))
+    else:
+        raise ValueError(f"no procedural stand-in for {category!r}")
+    return Variant(name="procedural", colour=colour, licence=PROCEDURAL_LICENCE, parts=tuple(parts))
+
+
+PROCEDURAL_CATEGORIES = tuple(sorted({c for c, _ in NOVEL_MESH_VARIANTS}))
+
+
+def add_procedural_objects(apt: Apartment, n: int, rng: np.random.Generator) -> None:
+    """Put n procedural stand-ins into this (training) simulation, registered like library objects."""
+    for _ in range(n):
+        name = PROCEDURAL_CATEGORIES[int(rng.integers(len(PROCEDURAL_CATEGORIES)))]
+        var = procedural_variant(name, rng)
+        cat = dataclasses.replace(assets.category(name), variants=(var,))
+        supports = apt._compatible_supports(cat, None)
+        oid = apt._spawn(cat, var, supports, rng) if supports else None
+        if oid is None:
+            continue
+        apt._settle()
+        if not apt._resting_ok(oid):
+            pb.removeBody(apt._placed.pop(oid).body, physicsClientId=apt.client)
+            continue
+        apt.registry.add(apt._record(oid))
+    apt._refresh_all()
+
+
+def recolour_objects(apt: Apartment, prob: float, rng: np.random.Generator) -> dict[int, str]:
+    """Give some objects a random library colour (parts in the variant's own colour change; a
+    book's pages or a shoe's sole keep theirs). Textured meshes keep their look. body -> colour."""
+    out = {}
+    names = list(COLOURS)
+    for oid, pl in sorted(apt._placed.items()):
+        var = pl.variant
+        if var.keep_texture or rng.random() >= prob:
+            continue
+        colour = names[int(rng.integers(len(names)))]
+        rgba = list(COLOURS[colour])
+        if var.mesh is not None:
+            pb.changeVisualShape(pl.body, -1, rgbaColor=rgba, physicsClientId=apt.client)
+        else:
+            for link, part in enumerate(var.parts, start=-1):
+                if part.colour == var.colour:
+                    pb.changeVisualShape(pl.body, link, rgbaColor=rgba, physicsClientId=apt.client)
+        out[pl.body] = colour
+    return out
+
+
 def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, training: bool,
-                         view_cfg: ViewConfig = ViewConfig()) -> None:
-    rng = np.random.default_rng([seed, 77])
+                         view_cfg: ViewConfig = ViewConfig(), augment_cfg: AugmentConfig | None = None) -> None:
+    rng = np.random.default_rng([seed, 77] if augment_cfg is None else [seed, 78])
+    if augment_cfg is not None and not training:
+        raise ValueError("the augmented pass is for training apartments only")
+    n_views, targeted = config.views_per_apartment, config.targeted_fraction
     with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
+        recoloured: dict[int, str] = {}
         if not training:
             add_novel_mesh_objects(apt)
+        elif augment_cfg is not None:
+            recoloured = recolour_objects(apt, augment_cfg.recolour_prob, rng)
+            add_procedural_objects(apt, augment_cfg.procedural_objects, rng)
+            n_views, targeted = augment_cfg.views_per_apartment, augment_cfg.targeted_fraction
         records = {o.body_id: o for o in apt.registry}
         furniture = furniture_bodies(apt)
         structural = set(apt.static_body_ids) - set(furniture)
-        for view in views_of(apt, rng, config.views_per_apartment, config.targeted_fraction, view_cfg):
+        for view in views_of(apt, rng, n_views, targeted, view_cfg):
             boxes = instance_boxes(view.body_ids)
             for body, (count, bbox) in boxes.items():
                 rec = records.get(body)
@@ -151,8 +277,8 @@ def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, traini
                 for _ in range(config.max_crops_per_object_view if training else 1):
                     x0, y0, x1, y1 = jittered_box(bbox, view.body_ids.shape, rng) if training else bbox
                     crop = view.rgb[y0:y1, x0:x1]
-                    out.add(augment(crop, rng) if training else np.ascontiguousarray(crop), rec.category, rec.colour,
-                            rec.variant, split, seed)
+                    out.add(augment(crop, rng) if training else np.ascontiguousarray(crop), rec.category,
+                            recoloured.get(body, rec.colour), rec.variant, split, seed)
             big = [(b, bb) for b, (c, bb) in boxes.items() if b in furniture and c >= config.min_furniture_px]
             for k in rng.permutation(len(big))[: config.furniture_per_view]:
                 body, bbox = big[int(k)]
