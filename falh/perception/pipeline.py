@@ -69,6 +69,13 @@ class PerceptionPipeline:
         return check_features(features, len(crops), self.feature_dim, "image encoder")
 
     def __call__(self, frame: RGBDFrame) -> PerceptionResult:
+        merged = self.segment(frame)
+        features = self.encode_masks(frame, merged.masks)
+        return PerceptionResult(merged.masks, features, merged.sources, merged.scores)
+
+    def segment(self, frame: RGBDFrame):
+        """The prompt-free masks of equation (1), before encoding (also used to render training
+        crops that look like the pipeline's own)."""
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
             box_masks = check_masks(self.box_segmenter.segment_boxes(frame, boxes.boxes), frame.shape, "box segmenter")
@@ -78,6 +85,4 @@ class PerceptionPipeline:
             box_masks = np.zeros((0, *frame.shape), bool)
         full = self.full_segmenter.segment(frame)
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
-        merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
-        features = self.encode_masks(frame, merged.masks)
-        return PerceptionResult(merged.masks, features, merged.sources, merged.scores)
+        return merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
