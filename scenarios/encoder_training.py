@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +22,7 @@ from falh.models.config import DEFAULT_HEAD, ModelsConfig
 from falh.models.embedded import BACKBONE_DIM, EfficientNetBackbone, MiniLMTextEncoder
 from falh.models.weights import load_npz, save_npz
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
-                                    CropDataConfig, CropSet, crops_from_apartment)
+                                    AugmentConfig, CropDataConfig, CropSet, crops_from_apartment, crops_from_pipeline_masks)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
 from robot_sim.errors import SimError
 from robot_sim.world.assets import CATEGORIES, COLOURS
@@ -36,45 +36,84 @@ class TrainConfig:
     n_train_apartments: int = 64  # val top-1 0.55 -> 0.61 from 32 to 64 (seed 145 has no layout)
     n_val_apartments: int = 6
     data: CropDataConfig = field(default_factory=CropDataConfig)
+    # A second pass over the first n training apartments with recoloured objects and procedural
+    # stand-ins of the held-out-mesh categories (AugmentConfig); 0 = none.
+    n_augment_apartments: int = 64
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    # A third pass over the first n training apartments (same scene changes, own views): crops of
+    # the pipeline's own masks, labelled by majority instance, so training sees the bench's input.
+    n_mask_apartments: int = 40
+    mask_views: int = 20
     crop_size_px: int = ModelsConfig.crop_size_px
     hidden: int = 512  # 0 = a linear head
-    epochs: int = 20  # 6-15 s an epoch on 2 shared cores; train top-1 ~1.0 by then
+    # 10 epochs with weight decay 0.05 and input dropout 0.4: train top-1 0.86 instead of 0.99
+    # (20 epochs, 1e-4, 0.2), the same validation top-1 and better tuning-bench retrieval.
+    epochs: int = 10
     batch: int = 256
     lr: float = 2e-3
-    weight_decay: float = 1e-4
-    input_dropout: float = 0.2
+    weight_decay: float = 0.05
+    input_dropout: float = 0.4
     temperature: float = 0.05
     text_to_image_weight: float = 1.0
     text_pool: int = 1024  # random negative texts per step (besides each crop's positive)
+    # Heads trained from seeds seed, seed+1, ... and merged into one wider head whose output is
+    # the sum of theirs (each scaled to unit mean output norm): an ensemble at one head's cost.
+    ensemble: int = 3
     # One intra-op thread: the head is small, a second thread on a shared 2-core machine makes a
     # step 2x slower, and one thread makes the float summation order (so the weights) reproducible.
     threads: int = 1
 
 
-def _apartment_key(cfg: TrainConfig, seed: int, training: bool) -> str:
+def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "plain") -> str:
     """Identifies one apartment's rendered crops (each apartment draws from its own seed, so
     adding apartments never changes the others'). The crop size only enters the feature
     cache's name: a new input size re-runs the backbone on stored crops, not the renderer."""
-    payload = json.dumps({"v": DATA_VERSION, "seed": seed, "training": training, "data": asdict(cfg.data),
-                          "novel": sorted(NOVEL_MESH_VARIANTS)}, sort_keys=True)
+    fields = {"v": DATA_VERSION, "seed": seed, "training": training, "data": asdict(cfg.data),
+              "novel": sorted(NOVEL_MESH_VARIANTS)}
+    if kind != "plain":
+        fields["augment"] = asdict(cfg.augment)
+    if kind == "masks":
+        fields["masks"] = {"views": cfg.mask_views, "perception": "embedded-default"}
+    payload = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
 LABEL_ARRAYS = ("category", "colour", "variant", "split", "seed")
 
 
-def _apartments(cfg: TrainConfig) -> list[tuple[int, bool]]:
-    return [(s, True) for s in TRAIN_SEEDS[: cfg.n_train_apartments]] + [(s, False) for s in VALIDATION_SEEDS[: cfg.n_val_apartments]]
+def _apartments(cfg: TrainConfig) -> list[tuple[int, bool, str]]:
+    """(seed, training, pass) of every apartment pass the head is trained / validated on."""
+    return ([(s, True, "plain") for s in TRAIN_SEEDS[: cfg.n_train_apartments]]
+            + [(s, True, "augmented") for s in TRAIN_SEEDS[: cfg.n_augment_apartments]]
+            + [(s, True, "masks") for s in TRAIN_SEEDS[: cfg.n_mask_apartments]]
+            + [(s, False, "plain") for s in VALIDATION_SEEDS[: cfg.n_val_apartments]])
 
 
-def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path) -> dict[str, np.ndarray]:
+_SEGMENT = []
+
+
+def _segmenter():
+    """The default pipeline's segmentation (no encoding), built once."""
+    if not _SEGMENT:
+        from falh.config import EMBEDDED_PERCEPTION
+        from falh.perception.pipeline import PerceptionPipeline
+
+        pipeline = PerceptionPipeline.from_config(EMBEDDED_PERCEPTION)
+        _SEGMENT.append(lambda frame: pipeline.segment(frame).masks)
+    return _SEGMENT[0]
+
+
+def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path, kind: str = "plain") -> dict[str, np.ndarray]:
     """One apartment's labelled crops, rendered or from the cache. Stored raw (their own sizes,
     concatenated) so that any input size can be tried without rendering again."""
-    path = cache_dir / f"encoder-crops-{_apartment_key(cfg, seed, training)}.npz"
+    path = cache_dir / f"encoder-crops-{_apartment_key(cfg, seed, training, kind)}.npz"
     if path.is_file():
         return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
-    crops_from_apartment(seed, cfg.data, crops, training)
+    if kind == "masks":
+        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, _segmenter())
+    else:
+        crops_from_apartment(seed, cfg.data, crops, training, augment_cfg=cfg.augment if kind == "augmented" else None)
     arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),
               "shapes": np.array([c.shape[:2] for c in crops.crops], np.int32),
               "category": np.array(crops.category), "colour": np.array([c or "" for c in crops.colour]),
@@ -97,20 +136,21 @@ def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | 
     t0 = time.perf_counter()
     backbone = None
     apartments = _apartments(cfg)
-    for i, (seed, training) in enumerate(apartments):
-        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training)}-{cfg.crop_size_px}px.npz"
+    for i, (seed, training, kind) in enumerate(apartments):
+        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training, kind)}-{cfg.crop_size_px}px.npz"
         if not path.is_file():
             try:
-                data = apartment_crops(cfg, seed, training, cache_dir)
+                data = apartment_crops(cfg, seed, training, cache_dir, kind)
             except SimError as exc:
                 # Some seeds have no valid layout; they are skipped by name, and the report lists them.
                 log(f"apartment seed {seed} skipped: {exc}")
-                skipped.append(seed)
+                if seed not in skipped:
+                    skipped.append(seed)
                 continue
             backbone = backbone or EfficientNetBackbone(cfg.crop_size_px)
             features = backbone.features(unpack_crops(data["pixels"], data["shapes"]))
             save_npz(path, {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}})
-            log(f"apartment {i + 1}/{len(apartments)} (seed {seed}): {len(features)} crops, {time.perf_counter() - t0:.0f} s")
+            log(f"apartment {i + 1}/{len(apartments)} (seed {seed}{'' if kind == 'plain' else ', ' + kind}): {len(features)} crops, {time.perf_counter() - t0:.0f} s")
         parts.append(load_npz(path, ("features", *LABEL_ARRAYS), "feature cache"))
     return {k: np.concatenate([p[k] for p in parts]) for k in ("features", *LABEL_ARRAYS)}
 
@@ -197,6 +237,31 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
     return arrays
 
 
+def merge_heads(members: list[dict[str, np.ndarray]], feats: np.ndarray) -> dict[str, np.ndarray]:
+    """One MLP head computing sum_k f_k(x) / s_k, with s_k head k's mean output norm on the
+    training features: hidden layers side by side, output layers stacked. Same file format."""
+    if len(members) == 1:
+        return members[0]
+    from falh.models.embedded import ProjectionHead
+
+    if any("w2" not in m for m in members):
+        raise ValueError("an ensemble needs MLP heads (hidden > 0)")
+    sample = feats[:: max(1, len(feats) // 4000)]
+    scales = []
+    for m in members:
+        head = ProjectionHead({**m, "crop_size": np.array(0)}, Path("<member>"))
+        x = (sample - head.feat_mean) / head.feat_std
+        hidden = x @ head.layers[0][0] + head.layers[0][1]
+        hidden = 0.5 * hidden * (1.0 + np.tanh(0.7978845608 * (hidden + 0.044715 * hidden ** 3)))
+        scales.append(float(np.linalg.norm(hidden @ head.layers[1][0] + head.layers[1][1], axis=1).mean()))
+    out = {"feat_mean": members[0]["feat_mean"], "feat_std": members[0]["feat_std"],
+           "w1": np.concatenate([m["w1"] for m in members], axis=1),
+           "b1": np.concatenate([m["b1"] for m in members]),
+           "w2": np.concatenate([m["w2"].astype(np.float32) / s for m, s in zip(members, scales)]).astype(np.float16),
+           "b2": sum(m["b2"].astype(np.float32) / s for m, s in zip(members, scales)).astype(np.float16)}
+    return out
+
+
 def _rank_metrics(z: np.ndarray, categories: np.ndarray, colours: np.ndarray, mask: np.ndarray, encode) -> dict[str, float]:
     """Crop -> category among all 38 object categories ("a {name}"), and crop -> colour among
     its category's library colours ("a {colour} {name}")."""
@@ -261,7 +326,9 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     labels, pos, crop_label = label_tables(texts, categories, colours)
     train = split == SPLIT_TRAIN
     t1 = time.perf_counter()
-    arrays = train_head(cfg, feats[train], crop_label[train], pos, text_emb, log)
+    members = [train_head(replace(cfg, seed=cfg.seed + k), feats[train], crop_label[train], pos, text_emb, log)
+               for k in range(cfg.ensemble)]
+    arrays = merge_heads(members, feats[train])
     t_train = time.perf_counter() - t1
     arrays["crop_size"] = np.array(cfg.crop_size_px, np.int32)
     from falh.models.embedded import ProjectionHead
@@ -277,7 +344,9 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     arrays["calib_a"], arrays["calib_b"] = np.array(a, np.float32), np.array(b, np.float32)
     report = {
         "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
-        "train_apartments": cfg.n_train_apartments, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
+        "train_apartments": cfg.n_train_apartments, "augment_apartments": cfg.n_augment_apartments,
+        "mask_apartments": cfg.n_mask_apartments,
+        "ensemble": cfg.ensemble, "epochs": cfg.epochs, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
         "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
         "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),
         "val_novel_mesh_top1": round(val_novel.get("top1", float("nan")), 4),

@@ -21,10 +21,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     d = TrainConfig()
     p.add_argument("--seed", type=non_negative_int, default=d.seed, help="training seed (head init, batches, calibration)")
     p.add_argument("--train-apartments", type=non_negative_int, default=d.n_train_apartments, help="training apartments")
+    p.add_argument("--augment-apartments", type=non_negative_int, default=d.n_augment_apartments,
+                   help="training apartments also rendered in the augmented pass (recoloured objects, procedural stand-ins)")
+    p.add_argument("--mask-apartments", type=non_negative_int, default=d.n_mask_apartments,
+                   help="training apartments also rendered as crops of the pipeline's own masks")
     p.add_argument("--val-apartments", type=non_negative_int, default=d.n_val_apartments, help="validation apartments")
     p.add_argument("--views", type=non_negative_int, default=CropDataConfig.views_per_apartment, help="views per apartment")
     p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
     p.add_argument("--hidden", type=non_negative_int, default=d.hidden, help="hidden width of the head (0 = linear)")
+    p.add_argument("--ensemble", type=non_negative_int, default=d.ensemble, help="heads trained from consecutive seeds and merged")
     p.add_argument("--out", type=Path, default=DEFAULT_HEAD, help="where to write the head (.npz)")
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="backbone-feature cache")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
@@ -33,5 +38,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     cfg = TrainConfig(seed=args.seed, n_train_apartments=args.train_apartments, n_val_apartments=args.val_apartments,
                       data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views), epochs=args.epochs,
-                      hidden=args.hidden)
+                      hidden=args.hidden, n_augment_apartments=args.augment_apartments,
+                      n_mask_apartments=args.mask_apartments, ensemble=max(1, args.ensemble))
     return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
