@@ -20,6 +20,9 @@ class ModelsConfig:
     # 96 px: crops are ~30 px on their long side at 424x240, so larger inputs only add cost
     # (12.9 ms/crop at 128 px vs 6.6 ms at 96 px on 2 cores) for detail the crop does not have.
     crop_size_px: int = 96
+    # Test-time augmentation: average each crop's embedding with its mirror image's (one backbone
+    # batch of 2N crops). Costs ~2x the encoding time per mask.
+    flip_average: bool = False
     # Geometric segmenters drop regions whose score (pixel shape x metric size x flatness prior,
     # falh/models/geometric.py) is below this: they are walls, furniture faces and plane borders,
     # and each kept mask costs one crop encoding. 0.05 (tuned on benchmark seeds 4-11, never on

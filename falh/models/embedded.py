@@ -162,6 +162,7 @@ class EfficientNetMiniLMImageEncoder:
             raise FalhError(f"image head {self.head.source} was trained at {self.head.crop_size} px crops but "
                             f"perception.models.crop_size_px is {models.crop_size_px}")
         self.backbone = EfficientNetBackbone(models.crop_size_px, models.torch_threads)
+        self.flip_average = models.flip_average
 
     @property
     def calibration(self) -> tuple[float, float] | None:
@@ -170,7 +171,11 @@ class EfficientNetMiniLMImageEncoder:
     def encode_images(self, crops: Sequence[np.ndarray]) -> np.ndarray:
         if len(crops) == 0:
             return np.zeros((0, self.dim), np.float32)
-        return self.head(self.backbone.features(crops))
+        if not self.flip_average:
+            return self.head(self.backbone.features(crops))
+        n = len(crops)
+        z = self.head(self.backbone.features(list(crops) + [np.ascontiguousarray(np.asarray(c)[:, ::-1]) for c in crops]))
+        return l2_normalise(z[:n] + z[n:])
 
 
 def minilm_path() -> Path:
