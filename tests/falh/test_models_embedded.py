@@ -51,6 +51,16 @@ def test_image_encoder_outputs_unit_vectors(pipeline):
     assert pipeline.image_encoder.encode_images([]).shape == (0, 384)
 
 
+def test_flip_average_is_mirror_invariant():
+    cfg = dataclasses.replace(EMBEDDED_PERCEPTION, models=ModelsConfig(flip_average=True))
+    enc = IMAGE_ENCODERS.create("effnet-lite0-minilm", cfg)
+    rng = np.random.default_rng(0)
+    crop = rng.integers(0, 255, (24, 18, 3), dtype=np.uint8)
+    f = enc.encode_images([crop, np.ascontiguousarray(crop[:, ::-1])])
+    np.testing.assert_allclose(np.linalg.norm(f, axis=1), 1.0, atol=1e-4)
+    np.testing.assert_allclose(f[0], f[1], atol=1e-4)
+
+
 def test_bad_backend_name_lists_valid_names():
     with pytest.raises(FalhError, match=r"unknown image encoder 'clip-typo'; valid names: .*effnet-lite0-minilm"):
         IMAGE_ENCODERS.create("clip-typo", EMBEDDED_PERCEPTION)
