@@ -14,6 +14,7 @@ mug on it is then no hit).
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass, field
 
@@ -114,8 +115,28 @@ def _hits(masks: np.ndarray, order: np.ndarray, answers: list[np.ndarray], k: in
     return any(_covers(masks[i], a, strict) for i in order[:k] for a in answers)
 
 
-RETRIEVAL_KEYS = ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1",
-                  "top1_strict", "top3_strict", "paraphrase_top1_strict", "image_top1_strict", "novel_mesh_top1_strict")
+RETRIEVAL_KEYS = ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1", "paraphrase_far_top1",
+                  "top1_strict", "top3_strict", "paraphrase_top1_strict", "image_top1_strict", "novel_mesh_top1_strict",
+                  "paraphrase_far_top1_strict")
+
+_STOP_WORDS = frozenset("a an the for of to with in on you your my and or is it something that from by at its one some".split())
+
+
+def _stems(text: str) -> set[str]:
+    return {w[:5] for w in re.findall(r"[a-z]+", text.lower()) if w not in _STOP_WORDS}
+
+
+def near_training_text(phrase: str, training: set[str]) -> bool:
+    """A paraphrase that shares most of its content words with some training text (e.g. "a
+    twisty puzzle cube" and "a puzzle cube") tests recall of that text, not paraphrase; such
+    queries are also reported apart (`paraphrase_far_top1` counts only the others)."""
+    mine = _stems(phrase)
+    for text in training:
+        theirs = _stems(text)
+        common = mine & theirs
+        if len(common) >= 2 and len(common) / len(mine | theirs) >= 0.6:
+            return True
+    return False
 
 
 def _article(word: str) -> str:
@@ -131,6 +152,8 @@ def check_paraphrases_held_out() -> None:
 
 def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, groups=None) -> dict:
     check_paraphrases_held_out()
+    training = {t.text for t in training_texts() if t.colour is None}
+    near_phrases = {p for ps in PARAPHRASES.values() for p in ps if near_training_text(p, training)}
     t0 = time.perf_counter()
     groups = render_bench_frames(cfg) if groups is None else groups
     render_s = time.perf_counter() - t0
@@ -185,6 +208,8 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
                 phrase = phrases[(g + f_idx + body) % len(phrases)]
                 pq = text_encoder.encode_texts([phrase])[0]
                 record("paraphrase_top1", result.masks, result.features @ pq if has_masks else None, same_cat)
+                if phrase not in near_phrases:
+                    record("paraphrase_far_top1", result.masks, result.features @ pq if has_masks else None, same_cat)
                 ref = _reference_crop(frames, f_idx, body)
                 if ref is not None:
                     iq = pipeline.image_encoder.encode_images([ref])[0]

@@ -77,75 +77,6 @@ MORE_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
 }
 
 
-# Further descriptions by use, appearance and where the object is found (written for training
-# only, apart from the benchmark's paraphrases; the bench checks that none coincide).
-USE_PLACE_DESCRIPTIONS: dict[str, tuple[str, ...]] = {
-    "mug": ("a thick cup you hold by its handle", "a mug kept in the kitchen cupboard", "a cup for morning coffee",
-            "something hot drinks are served in"),
-    "bowl": ("a rounded dish for porridge", "a bowl on the kitchen table", "a dish with high curved sides",
-             "something you eat soup from with a spoon"),
-    "plate": ("a dish you serve dinner on", "a shallow round plate from the kitchen", "flat tableware for a meal",
-              "something to put a sandwich on"),
-    "banana": ("a fruit with a yellow peel", "a piece of fruit from the fruit bowl", "a curved tropical fruit",
-               "something sweet to snack on"),
-    "apple": ("a round fruit with a stem", "a piece of fruit from the kitchen", "a shiny round fruit",
-              "a fruit to bite into"),
-    "orange": ("a round fruit with orange peel", "a citrus fruit for juice", "a piece of fruit you peel by hand",
-               "a bright round fruit from the kitchen"),
-    "lemon": ("an oval sour citrus fruit", "a fruit for squeezing juice", "a citrus fruit from the kitchen",
-              "something sour used in cooking"),
-    "bottle": ("a container with a narrow neck", "a bottle for juice or water", "something you drink out of on the go",
-               "a tall container you pour liquid from"),
-    "spray bottle": ("a bottle that sprays liquid", "a cleaning product from under the sink", "a spray for cleaning surfaces",
-                     "a bottle with a trigger nozzle on top"),
-    "can": ("a tin of food from the pantry", "a cylindrical tin with a lid", "canned food", "a metal tin of soup or beans"),
-    "cereal box": ("a packet of cornflakes", "a food package from the pantry", "a rectangular cardboard package",
-                   "a carton of crackers or sugar"),
-    "pitcher": ("a jug for pouring drinks", "a container with a handle and a spout", "a jug of water on the table",
-                "something to pour juice from"),
-    "power drill": ("an electric tool for making holes", "a battery drill from the toolbox", "a tool with a trigger and a chuck",
-                    "a tool for driving screws"),
-    "hammer": ("a tool a carpenter swings", "a tool from the toolbox with a handle", "a hand tool with a metal head",
-               "something to knock nails in with"),
-    "scissors": ("a tool for cutting paper or cloth", "a pair of blades joined in the middle", "scissors from the desk drawer",
-                 "something to cut with"),
-    "soccer ball": ("a ball you kick", "a large sports ball", "a ball for playing outside", "a round inflated ball"),
-    "tennis ball": ("a small fuzzy sports ball", "a ball for a racket game", "a ball a dog plays with", "a small felt ball"),
-    "rubiks cube": ("a twisting puzzle cube", "a cube with coloured squares", "a puzzle toy on the desk",
-                    "a small colourful cube"),
-    "toy airplane": ("a plane for children to play with", "a miniature aeroplane", "a toy with wings",
-                     "a small aircraft toy"),
-    "frying pan": ("a skillet with a long handle", "a pan from the stove", "a flat cooking pan", "something to fry food in"),
-    "sponge": ("a sponge next to the dish soap", "a soft pad by the sink", "a cleaning sponge", "something to scrub with"),
-    "spatula": ("a utensil for turning pancakes", "a flat turner from the kitchen drawer", "a cooking tool with a wide blade",
-                "something to flip burgers with"),
-    "teddy bear": ("a stuffed toy bear", "a soft toy on the bed", "a cuddly bear", "a child's plush animal"),
-    "rubber duck": ("a little duck toy for the bath", "a floating yellow duck", "a small plastic duck",
-                    "a toy for bath time"),
-    "book": ("a book on the shelf", "a volume to read", "a closed book", "something with pages to read"),
-    "laptop": ("a notebook computer on the desk", "a computer you can carry", "a laptop for work",
-               "a small computer with a keyboard and a screen"),
-    "potted plant": ("a plant with leaves in a planter", "greenery in a container", "a plant on the windowsill", "a pot with a plant in it"),
-    "shoe": ("a shoe by the door", "footwear", "a sneaker to put on", "something you wear when you go out"),
-    "vase": ("a vase for flowers", "a decorative jar", "a tall ornamental pot", "an ornament on the shelf"),
-    "table lamp": ("a lamp on the bedside table", "a light with a lampshade", "a lamp for reading",
-                   "a small lamp for the desk"),
-    "remote control": ("the clicker for the tv", "a small device with buttons", "a tv clicker",
-                       "a handheld remote on the sofa"),
-    "cushion": ("a cushion on the couch", "a soft pillow for sitting", "a decorative pillow", "a padded cushion"),
-    "alarm clock": ("a clock by the bed", "a clock that wakes you in the morning", "a small bedside clock",
-                    "a clock with an alarm"),
-    "backpack": ("a bag with shoulder straps", "a bag for school or hiking", "a rucksack on the floor",
-                 "a bag you wear on your back"),
-    "towel": ("a towel in the bathroom", "a cloth for drying hands", "a folded towel", "a soft bath towel"),
-    "tissue box": ("a box of tissues", "tissues for a runny nose", "a box of paper handkerchiefs",
-                   "a small box you pull tissues out of"),
-    "keyboard": ("a keyboard on the desk", "a row of keys for a pc", "keys for a computer", "a flat board with many keys"),
-    "laundry basket": ("a basket for laundry", "a hamper for dirty clothes", "a basket of washing",
-                       "a large basket in the bedroom"),
-}
-
-
 @dataclass(frozen=True)
 class TrainText:
     text: str
@@ -195,7 +126,7 @@ def training_texts() -> list[TrainText]:
                     add(t, category, colour)
         if category in descriptions:
             add(descriptions[category], category, None)
-        for t in MORE_DESCRIPTIONS.get(category, ()) + USE_PLACE_DESCRIPTIONS.get(category, ()):
+        for t in MORE_DESCRIPTIONS.get(category, ()):
             add(t, category, None)
     for t in BACKGROUND_TEXTS:
         add(t, BACKGROUND, None)

@@ -28,3 +28,12 @@ def test_only_the_top_k_ranked_masks_count():
     assert not _hits(masks, np.array([0, 1, 2]), [target], 2)
     assert _hits(masks, np.array([0, 1, 2]), [target], 3)
     assert _hits(masks, np.array([2, 0, 1]), [target], 1)
+
+
+def test_near_duplicate_paraphrases_are_recognised():
+    from scenarios.bench_perception import near_training_text
+
+    training = {"a puzzle cube", "a coffee mug"}
+    assert near_training_text("a twisty puzzle cube", training)
+    assert not near_training_text("a colourful cube toy to solve", training)
+    assert not near_training_text("my coffee cup", training)  # one shared content word is not a copy
