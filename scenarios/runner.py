@@ -264,7 +264,9 @@ class EpisodeRunner:
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
         possible: list = []  # (accepted fine result, its visit record): goals to choose from
         reason = "no memory entries"
-        while session.sim_time < deadline - self.config.final_approach_reserve_s and len(visits) < self.config.max_candidates_visited:
+        # Never more than a quarter of a short query's time: the candidates come first.
+        search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
+        while session.sim_time < search_end and len(visits) < self.config.max_candidates_visited:
             self.thread.flush()
             pose = session.sense()
             plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited)
@@ -280,7 +282,7 @@ class EpisodeRunner:
             if goal is None:
                 visit["status"] = reason = "no reachable pose sees the candidate"
                 continue
-            status, why = session.drive_to(goal, deadline - self.config.final_approach_reserve_s)
+            status, why = session.drive_to(goal, search_end)
             if status != "reached":
                 visit["status"] = reason = f"navigation {status} ({why})"
                 if status == "timeout":
