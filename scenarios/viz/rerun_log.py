@@ -106,9 +106,11 @@ def log_camera(rec: rr.RecordingStream, K: np.ndarray, T_world_cam: np.ndarray, 
     h, w = rgb.shape[:2]
     rec.log(CAMERA, rr.Transform3D(translation=T_world_cam[:3, 3], mat3x3=T_world_cam[:3, :3]))
     rec.log(CAMERA, rr.Pinhole(image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF, image_plane_distance=0.3))
-    rec.log(f"{CAMERA}/rgb", rr.Image(rgb))
+    # JPEG colour and millimetre depth: raw frames at the log rate made a 15-minute demo 1 GB.
+    rec.log(f"{CAMERA}/rgb", rr.Image(rgb).compress(jpeg_quality=85))
     if depth is not None:
-        rec.log(f"{CAMERA}/depth", rr.DepthImage(np.nan_to_num(depth, nan=0.0).astype(np.float32), meter=1.0))
+        depth_mm = np.clip(np.nan_to_num(depth, nan=0.0) * 1000.0, 0, 65535).astype(np.uint16)
+        rec.log(f"{CAMERA}/depth", rr.DepthImage(depth_mm, meter=1000.0))
     if masks is not None:
         labels = np.zeros((h, w), dtype=np.uint16)
         for i, m in enumerate(masks):
