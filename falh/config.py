@@ -44,6 +44,14 @@ class PerceptionConfig:
     # The reference drops full-image masks with more than 0.8 of their area inside box masks:
     # they only repeat extents the box path already covers.
     merge_inside_box_max: float = 0.8
+    # Adjacent-fragment unions: after equation (1), every pair of masks at most
+    # pair_union_gap_px empty pixels apart whose union covers at most this share of the image is also proposed, so an
+    # object split into two pieces (by colour, or by a depth step across it) has one mask for all
+    # of it. On bench seeds 4-11 (never the reported 0-3) 0.03 added ~5 masks a frame and raised
+    # the share of targets that some mask covers by half from 0.85 to 0.89 (top-1 0.73 -> 0.75).
+    # 0 = off. The unions come after the merged masks and within max_masks_per_frame.
+    pair_union_max_fraction: float = 0.03
+    pair_union_gap_px: int = 1
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -57,6 +65,8 @@ class PerceptionConfig:
         for name in ("merge_iou_threshold", "merge_boundary_overlap_max", "merge_inside_box_max"):
             _check(0.0 <= getattr(self, name) <= 1.0, f"perception.{name}", "must be in [0, 1]")
         _check(self.min_mask_area_px >= 1, "perception.min_mask_area_px", "must be >= 1")
+        _check(0.0 <= self.pair_union_max_fraction <= 1.0, "perception.pair_union_max_fraction", "must be in [0, 1]")
+        _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
 
 
@@ -163,7 +173,8 @@ EMBEDDED_PERCEPTION = PerceptionConfig()
 # unit tests, never a reported pipeline.
 TEST_DOUBLES_PERCEPTION = PerceptionConfig(
     box_proposer="test-component-boxes", box_segmenter="test-box-fill", full_segmenter="test-connected-components",
-    image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector")
+    image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector",
+    pair_union_max_fraction=0.0)  # each flat-colour component is one whole object: nothing to join
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),

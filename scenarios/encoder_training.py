@@ -4,7 +4,8 @@ Loss: multi-positive InfoNCE in both directions. Image -> text over every traini
 positives are the texts that describe its category with its colour or with no colour; texts of
 its category with another colour are negatives, which is what makes colour words matter).
 Text -> image over the batch (a query must rank its object above walls, furniture and other
-objects, which is what retrieval asks). Backbone features are computed once and cached on disk,
+objects, which is what retrieval asks). Image -> image over the batch (crops of the same look
+are positives: reference-image queries compare two image embeddings). Backbone features are computed once and cached on disk,
 so a rerun with the same data settings trains in seconds.
 """
 from __future__ import annotations
@@ -49,12 +50,19 @@ class TrainConfig:
     # 10 epochs with weight decay 0.05 and input dropout 0.4: train top-1 0.86 instead of 0.99
     # (20 epochs, 1e-4, 0.2), the same validation top-1 and better tuning-bench retrieval.
     epochs: int = 10
-    batch: int = 256
+    # 512: the same-look term needs pairs in a batch (766 looks among the training crops).
+    batch: int = 512
     lr: float = 2e-3
     weight_decay: float = 0.05
     input_dropout: float = 0.4
     temperature: float = 0.05
     text_to_image_weight: float = 1.0
+    # Supervised contrastive term between crops of the same look (category, variant, colour) in a
+    # batch: reference-image queries compare two image embeddings, and the text terms alone only
+    # pull both towards their category's text, not towards each other. 0 = text terms only.
+    # 1.0 (tuned on bench seeds 4-11 with one head: reference-image top-1 0.62 -> 0.70, text top-1
+    # 0.72 -> 0.73; 0.5 and 2.0 gave about the same).
+    image_to_image_weight: float = 1.0
     text_pool: int = 1024  # random negative texts per step (besides each crop's positive)
     # Heads trained from seeds seed, seed+1, ... and merged into one wider head whose output is
     # the sum of theirs (each scaled to unit mean output norm): an ensemble at one head's cost.
@@ -98,7 +106,9 @@ def _segmenter():
         from falh.config import EMBEDDED_PERCEPTION
         from falh.perception.pipeline import PerceptionPipeline
 
-        pipeline = PerceptionPipeline.from_config(EMBEDDED_PERCEPTION)
+        # Without the adjacent-fragment unions: the committed head's mask pass was rendered before
+        # they existed, and the cache key below names this segmentation.
+        pipeline = PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, pair_union_max_fraction=0.0))
         _SEGMENT.append(lambda frame: pipeline.segment(frame).masks)
     return _SEGMENT[0]
 
@@ -169,6 +179,15 @@ def text_embeddings(encoder: MiniLMTextEncoder, texts: list[str], cache_dir: Pat
     return emb
 
 
+def look_labels(categories: np.ndarray, variants: np.ndarray, colours: np.ndarray) -> np.ndarray:
+    """One id per (category, mesh variant, colour): crops that a reference photo of one should
+    find. Background crops are each their own look (a wall is not a wall's reference)."""
+    keys = [f"{c}|{v}|{k}" if c != BACKGROUND else f"background|{i}"
+            for i, (c, v, k) in enumerate(zip(categories.tolist(), variants.tolist(), colours.tolist()))]
+    index = {k: i for i, k in enumerate(sorted(set(keys)))}
+    return np.array([index[k] for k in keys], np.int64)
+
+
 def label_tables(texts: list[TrainText], categories: np.ndarray, colours: np.ndarray):
     """Per distinct (category, colour) label: which texts are positives and which count at all."""
     labels = sorted(set(zip(categories.tolist(), colours.tolist())))
@@ -181,7 +200,8 @@ def label_tables(texts: list[TrainText], categories: np.ndarray, colours: np.nda
     return labels, pos, crop_label
 
 
-def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log):
+def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log,
+               look: np.ndarray | None = None):
     import torch
 
     torch.manual_seed(cfg.seed)
@@ -191,6 +211,7 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
     t_emb = torch.from_numpy(text_emb)
     pos_t = torch.from_numpy(pos)
     lab_t = torch.from_numpy(crop_label)
+    look_t = torch.from_numpy(np.zeros(len(feats), np.int64) if look is None else look.astype(np.int64))
     dim = text_emb.shape[1]
     if cfg.hidden:
         head = torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, cfg.hidden),
@@ -222,6 +243,8 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
             p2 = p_all[:, choice].T
             loss_t2i = (torch.logsumexp(t2i, 1) - torch.logsumexp(torch.where(p2, t2i, neg_inf), 1)).mean()
             loss = loss_i2t + cfg.text_to_image_weight * loss_t2i
+            if cfg.image_to_image_weight and look is not None:
+                loss = loss + cfg.image_to_image_weight * _same_look_loss(z, look_t[idx], cfg.temperature, neg_inf)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -235,6 +258,22 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
         arrays[f"w{i}"] = lin.weight.detach().numpy().T.astype(np.float16)
         arrays[f"b{i}"] = lin.bias.detach().numpy().astype(np.float16)
     return arrays
+
+
+def _same_look_loss(z, looks, temperature: float, neg_inf):
+    """SupCon over the batch: each crop against the others, positives = crops of the same look;
+    crops without a same-look partner in the batch do not count."""
+    import torch
+
+    sims = z @ z.T / temperature
+    self_mask = torch.eye(len(z), dtype=torch.bool)
+    sims = torch.where(self_mask, neg_inf, sims)
+    same = (looks[:, None] == looks[None, :]) & ~self_mask
+    has = same.any(1)
+    if not bool(has.any()):
+        return sims.sum() * 0.0
+    loss = torch.logsumexp(sims, 1) - torch.logsumexp(torch.where(same, sims, neg_inf), 1)
+    return loss[has].mean()
 
 
 def merge_heads(members: list[dict[str, np.ndarray]], feats: np.ndarray) -> dict[str, np.ndarray]:
@@ -325,8 +364,10 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     categories, colours, split = data["category"], data["colour"], data["split"]
     labels, pos, crop_label = label_tables(texts, categories, colours)
     train = split == SPLIT_TRAIN
+    look = look_labels(categories, data["variant"], colours)
     t1 = time.perf_counter()
-    members = [train_head(replace(cfg, seed=cfg.seed + k), feats[train], crop_label[train], pos, text_emb, log)
+    members = [train_head(replace(cfg, seed=cfg.seed + k), feats[train], crop_label[train], pos, text_emb, log,
+                          look=look[train])
                for k in range(cfg.ensemble)]
     arrays = merge_heads(members, feats[train])
     t_train = time.perf_counter() - t1

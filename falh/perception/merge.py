@@ -20,6 +20,7 @@ _KERNEL3 = np.ones((3, 3), np.uint8)
 
 SOURCE_BOX = "box"
 SOURCE_FULL = "full"
+SOURCE_PAIR = "pair"  # the union of two adjacent merged masks
 
 
 @dataclass(frozen=True)
@@ -116,3 +117,43 @@ def merge_masks(
     kept = kept[: config.max_masks_per_frame]
     stacked = np.stack([k.mask for k in kept]) if kept else np.zeros((0, height, width), bool)
     return MergedMasks(stacked, tuple(sources[: len(kept)]), np.asarray(scores[: len(kept)], dtype=np.float64))
+
+
+def add_adjacent_unions(merged: MergedMasks, config: PerceptionConfig) -> MergedMasks:
+    """Propose the union of every two masks that (nearly) touch and stay object-sized: proposers
+    split many objects in two (a two-coloured toy, a bear's arm in front of its body), and then
+    no single mask shows the whole object. The union keeps both parts' masks; it only adds one,
+    scored half the weaker part's score so it ranks after both (AP and fine-search order)."""
+    n = len(merged.masks)
+    room = config.max_masks_per_frame - n
+    if n < 2 or room <= 0 or config.pair_union_max_fraction <= 0:
+        return merged
+    height, width = merged.masks.shape[1:]
+    max_area = config.pair_union_max_fraction * height * width
+    boxed = [_Boxed(m) for m in merged.masks]
+    reach = config.pair_union_gap_px + 1  # a dilation by gap + 1 px bridges gap empty pixels
+    kernel = np.ones((2 * reach + 1, 2 * reach + 1), np.uint8)
+    unions, scores = [], []
+    for i in range(n):
+        if boxed[i].area >= max_area:
+            continue
+        grown = cv2.dilate(merged.masks[i].astype(np.uint8), kernel).astype(bool)
+        for j in range(i + 1, n):
+            if boxed[i].area + boxed[j].area > max_area or not _boxes_near(boxed[i].box, boxed[j].box, reach):
+                continue
+            if np.any(grown & merged.masks[j]):
+                unions.append(merged.masks[i] | merged.masks[j])
+                scores.append(0.5 * min(merged.scores[i], merged.scores[j]))
+                if len(unions) == room:
+                    break
+        if len(unions) == room:
+            break
+    if not unions:
+        return merged
+    return MergedMasks(np.concatenate([merged.masks, np.stack(unions)]), merged.sources + (SOURCE_PAIR,) * len(unions),
+                       np.concatenate([merged.scores, np.asarray(scores, np.float64)]))
+
+
+def _boxes_near(a: tuple, b: tuple, reach: int) -> bool:
+    """(y0, y1, x0, x1) boxes within reach pixels of each other (cheap reject before the pixel test)."""
+    return a[0] - reach < b[1] and b[0] - reach < a[1] and a[2] - reach < b[3] and b[2] - reach < a[3]

@@ -23,7 +23,7 @@ from falh.perception.interfaces import (
     check_features,
     check_masks,
 )
-from falh.perception.merge import merge_masks
+from falh.perception.merge import add_adjacent_unions, merge_masks
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class PerceptionPipeline:
         return PerceptionResult(merged.masks, features, merged.sources, merged.scores)
 
     def segment(self, frame: RGBDFrame):
-        """The prompt-free masks of equation (1), before encoding (also used to render training
+        """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding (also used to render training
         crops that look like the pipeline's own)."""
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
@@ -85,4 +85,5 @@ class PerceptionPipeline:
             box_masks = np.zeros((0, *frame.shape), bool)
         full = self.full_segmenter.segment(frame)
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
-        return merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
+        merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
+        return add_adjacent_unions(merged, self.config)

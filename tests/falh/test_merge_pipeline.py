@@ -91,3 +91,25 @@ def test_pipeline_on_a_synthetic_view():
     assert np.allclose(np.linalg.norm(result.features, axis=1), 1.0)
     red = result.masks[0]
     assert red[20:40, 10:30].all() and red.sum() == 400
+
+
+UNIONS = dataclasses.replace(CFG, pair_union_max_fraction=0.2, pair_union_gap_px=1)
+
+
+def merged_of(masks, scores):
+    from falh.perception.merge import MergedMasks
+    return MergedMasks(np.array(masks, bool), (SOURCE_BOX,) * len(masks), np.asarray(scores, float))
+
+
+def test_adjacent_fragments_also_get_their_union():
+    from falh.perception.merge import SOURCE_PAIR, add_adjacent_unions
+    left, right, far = rect(10, 10, 20, 20), rect(21, 10, 30, 20), rect(60, 40, 70, 50)  # a 1 px gap; far away
+    out = add_adjacent_unions(merged_of([left, right, far], [0.8, 0.6, 0.9]), UNIONS)
+    assert out.sources == (SOURCE_BOX, SOURCE_BOX, SOURCE_BOX, SOURCE_PAIR)
+    assert np.array_equal(out.masks[3], left | right)
+    assert out.scores[3] == 0.3  # after both parts
+    # a gap wider than pair_union_gap_px, a union too large, or no room left: nothing added
+    assert len(add_adjacent_unions(merged_of([left, rect(23, 10, 30, 20)], [1, 1]), UNIONS).masks) == 2
+    assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, pair_union_max_fraction=0.03)).masks) == 2
+    assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, max_masks_per_frame=2)).masks) == 2
+    assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, pair_union_max_fraction=0.0)).masks) == 2

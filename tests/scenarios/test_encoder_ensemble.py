@@ -33,3 +33,21 @@ def test_merged_head_is_the_scaled_sum_of_its_members():
     assert merged.layers[0][0].shape == (BACKBONE_DIM, 16)
     assert np.allclose(merged(feats), expected, atol=2e-2)
     assert merge_heads(members[:1], feats) is members[0]
+
+
+def test_same_look_labels_and_loss():
+    import torch
+
+    from scenarios.encoder_texts import BACKGROUND
+    from scenarios.encoder_training import _same_look_loss, look_labels
+
+    looks = look_labels(np.array(["mug", "mug", "mug", BACKGROUND, BACKGROUND]), np.array(["a", "a", "b", "", ""]),
+                        np.array(["red", "red", "red", "", ""]))
+    assert looks[0] == looks[1] and len(set(looks.tolist())) == 4  # background crops are never one look
+    neg_inf = torch.tensor(-1e9)
+    a, b = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+    labels = torch.tensor([0, 0, 1, 1])
+    together = _same_look_loss(torch.stack([a, a, b, b]), labels, 0.1, neg_inf)
+    apart = _same_look_loss(torch.stack([a, b, a, b]), labels, 0.1, neg_inf)
+    assert float(together) < 0.1 < float(apart)
+    assert float(_same_look_loss(torch.stack([a, b]), torch.tensor([0, 1]), 0.1, neg_inf)) == 0.0  # no pairs: no signal
