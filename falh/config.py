@@ -44,6 +44,13 @@ class PerceptionConfig:
     # The reference drops full-image masks with more than 0.8 of their area inside box masks:
     # they only repeat extents the box path already covers.
     merge_inside_box_max: float = 0.8
+    # Median filter (pixels, 3 or 5; 0 = off) on depth before segmentation. The geometric
+    # segmenters find planes within 1.5 cm and normals from 2-pixel differences; a D435i's depth
+    # noise (sigma ~ 1 % z^2: 4 cm at 2 m) hides every plane, and the frame falls apart into
+    # ~29 noise masks. On bench seeds 4-7 with the simulator's D435i model: top-1 0.18 raw, 0.67
+    # with a 5 px median (0.62 with two passes; a bilateral on top did not help). Lifting goals
+    # uses the raw depth (its largest cluster already rejects the noise).
+    depth_median_px: int = 5
     # Adjacent-fragment unions: after equation (1), every pair of masks at most
     # pair_union_gap_px empty pixels apart whose union covers at most this share of the image is also proposed, so an
     # object split into two pieces (by colour, or by a depth step across it) has one mask for all
@@ -65,6 +72,7 @@ class PerceptionConfig:
         for name in ("merge_iou_threshold", "merge_boundary_overlap_max", "merge_inside_box_max"):
             _check(0.0 <= getattr(self, name) <= 1.0, f"perception.{name}", "must be in [0, 1]")
         _check(self.min_mask_area_px >= 1, "perception.min_mask_area_px", "must be >= 1")
+        _check(self.depth_median_px in (0, 3, 5), "perception.depth_median_px", "must be 0 (off), 3 or 5 (OpenCV's float median)")
         _check(0.0 <= self.pair_union_max_fraction <= 1.0, "perception.pair_union_max_fraction", "must be in [0, 1]")
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")

@@ -21,7 +21,7 @@ from falh.frames import RGBDFrame
 from falh.geometry import transform_points
 from falh.localize import QueryLike, encode_query
 from falh.perception.interfaces import DETECTORS, TEXT_ENCODERS, OpenVocabDetector, TextEncoder, check_masks
-from falh.perception.pipeline import PerceptionPipeline
+from falh.perception.pipeline import PerceptionPipeline, median_filtered_depth
 
 REASON_NO_MASK = "no mask"
 REASON_BELOW_TAU = "below tau"
@@ -129,15 +129,19 @@ class FineSearch:
     @classmethod
     def from_config(cls, config: FalhConfig, pipeline: PerceptionPipeline | None = None) -> "FineSearch":
         pc = config.perception
-        return cls(pipeline or PerceptionPipeline.from_config(pc), DETECTORS.create(pc.detector, pc),
-                   TEXT_ENCODERS.create(pc.text_encoder, pc), config.fine_search)
+        pipeline = pipeline or PerceptionPipeline.from_config(pc)
+        detector = DETECTORS.create(pc.detector, pc)
+        if hasattr(detector, "share_pipeline"):  # detectors built on the prompt-free masks
+            detector.share_pipeline(pipeline)
+        return cls(pipeline, detector, TEXT_ENCODERS.create(pc.text_encoder, pc), config.fine_search)
 
     def _detector_masks(self, frame: RGBDFrame, text: str) -> np.ndarray:
         boxes = self.detector.detect(frame, text)
         confident = boxes.boxes[boxes.scores >= self.config.detector_confidence]
         if len(confident) == 0:
             return np.zeros((0, *frame.shape), bool)
-        masks = check_masks(self.pipeline.box_segmenter.segment_boxes(frame, confident), frame.shape, "box segmenter")
+        filtered = median_filtered_depth(frame, self.pipeline.config.depth_median_px)  # as the pipeline segments
+        masks = check_masks(self.pipeline.box_segmenter.segment_boxes(filtered, confident), frame.shape, "box segmenter")
         return masks[masks.reshape(len(masks), -1).any(axis=1)]
 
     def _masks(self, frame: RGBDFrame, encoded, prompt_free_only: bool = False) -> tuple[np.ndarray, np.ndarray, str]:

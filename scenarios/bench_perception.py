@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from falh.config import EMBEDDED_PERCEPTION, PerceptionConfig
 from falh.perception import TEXT_ENCODERS
 from falh.perception.pipeline import PerceptionPipeline
+from robot_sim.robot.camera import D435iCamera, D435iConfig
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.bench_queries import PARAPHRASES
 from scenarios.encoder_data import BENCH_SEEDS, NOVEL_MESH_VARIANTS, add_novel_mesh_objects, instance_boxes, views_of
@@ -45,6 +46,9 @@ class BenchConfig:
     min_target_px: int = 100  # targets smaller than a 10x10 patch are not asked for
     min_gt_px: int = 64  # = PerceptionConfig.min_mask_area_px: smaller instances cannot be proposed
     perception: PerceptionConfig = field(default_factory=lambda: EMBEDDED_PERCEPTION)
+    # Pass the renders through the robot's D435i sensor model (robot_sim.robot.camera: depth noise
+    # ~1 % z^2, edge and stereo holes, RGB noise), seeded per apartment: what the closed loop sees.
+    sensor_noise: bool = False
 
 
 @dataclass
@@ -72,7 +76,11 @@ def render_bench_frames(cfg: BenchConfig) -> list[list[BenchFrame]]:
             add_novel_mesh_objects(apt)
             records = {o.body_id: (o.category, o.colour, o.variant) for o in apt.registry}
             frames = []
+            sensor = D435iCamera(apt.client, D435iConfig(), np.random.default_rng([seed, 37])) if cfg.sensor_noise else None
             for view in views_of(apt, rng, cfg.views_per_apartment, cfg.targeted_fraction, view_cfg, random_pitch=False):
+                if sensor is not None:
+                    rgb, depth = sensor.apply_sensor_model(view.rgb, view.depth)
+                    view = replace(view, rgb=rgb, depth=depth)
                 inst = instance_boxes(view.body_ids)
                 objects = {b: records[b] for b, (n, _) in inst.items() if b in records and n >= cfg.min_gt_px}
                 frames.append(BenchFrame(view, objects, {b: inst[b][0] for b in objects}, {b: inst[b][1] for b in objects}))
@@ -221,7 +229,7 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
     out["fps"] = round(n_frames / pipeline_s, 2) if pipeline_s else float("nan")
     out.update({"frames": n_frames, "gt_instances": n_gt, "masks_per_frame": round(n_masks / max(1, n_frames), 2),
                 "queries": {k: len(v) for k, v in hits.items() if not k.endswith("_strict")},
-                "seeds": bench_seeds(cfg),
+                "seeds": bench_seeds(cfg), "sensor_noise": cfg.sensor_noise,
                 "render_s": round(render_s, 1), "targets": TARGETS,
                 "passed": {k: bool(out[k] >= v) for k, v in TARGETS.items() if out.get(k) == out.get(k)}})
     return out

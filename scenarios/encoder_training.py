@@ -106,9 +106,10 @@ def _segmenter():
         from falh.config import EMBEDDED_PERCEPTION
         from falh.perception.pipeline import PerceptionPipeline
 
-        # Without the adjacent-fragment unions: the committed head's mask pass was rendered before
-        # they existed, and the cache key below names this segmentation.
-        pipeline = PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, pair_union_max_fraction=0.0))
+        # Without the adjacent-fragment unions and the depth median: the committed head's mask pass
+        # was rendered before they existed, and the cache key below names this segmentation.
+        pipeline = PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, pair_union_max_fraction=0.0,
+                                                          depth_median_px=0))
         _SEGMENT.append(lambda frame: pipeline.segment(frame).masks)
     return _SEGMENT[0]
 

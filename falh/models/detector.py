@@ -27,6 +27,13 @@ class EncoderScoredDetector:
                             f"{config.image_encoder!r} has none (the embedded head stores one)")
         self.a, self.b = calibration
 
+    def share_pipeline(self, pipeline: PerceptionPipeline) -> None:
+        """Score the caller's masks (same config): a frame is then segmented and encoded once
+        for detection, the prompt-free fallback and the memory."""
+        if pipeline.config != self.pipeline.config:
+            raise FalhError("encoder-scored detector: a shared pipeline must have the detector's perception config")
+        self.pipeline = pipeline
+
     def detect(self, frame: RGBDFrame, text: str) -> BoxSet:
         result = self.pipeline(frame)
         if len(result.masks) == 0:

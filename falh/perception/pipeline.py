@@ -3,8 +3,10 @@ image features. Shared by the memory thread and by fine search's fallback path, 
 exactly the same masks for the same frame."""
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from falh.config import PerceptionConfig
@@ -24,6 +26,18 @@ from falh.perception.interfaces import (
     check_masks,
 )
 from falh.perception.merge import add_adjacent_unions, merge_masks
+
+
+def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
+    """The frame with its valid depth median-filtered (invalid pixels stay invalid and do not
+    drag their neighbours to zero: a median of a window that is mostly invalid is invalid)."""
+    if size == 0:
+        return frame
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(frame.depth) & (frame.depth > 0)
+    filled = cv2.medianBlur(np.where(valid, frame.depth, 0.0).astype(np.float32), size)
+    depth = np.where(valid & (filled > 0), filled, np.nan).astype(np.float32)
+    return dataclasses.replace(frame, depth=depth)
 
 
 @dataclass(frozen=True)
@@ -48,6 +62,9 @@ class PerceptionPipeline:
         self.box_segmenter = box_segmenter
         self.full_segmenter = full_segmenter
         self.image_encoder = image_encoder
+        # The last frame's result: fine search, its detector and the memory thread often perceive
+        # the same frame one after another, and segmenting + encoding it is most of their cost.
+        self._last: tuple[RGBDFrame, PerceptionResult] | None = None
 
     @classmethod
     def from_config(cls, config: PerceptionConfig) -> "PerceptionPipeline":
@@ -69,13 +86,19 @@ class PerceptionPipeline:
         return check_features(features, len(crops), self.feature_dim, "image encoder")
 
     def __call__(self, frame: RGBDFrame) -> PerceptionResult:
+        last = self._last  # one read: another thread may replace it meanwhile
+        if last is not None and last[0] is frame:
+            return last[1]
         merged = self.segment(frame)
         features = self.encode_masks(frame, merged.masks)
-        return PerceptionResult(merged.masks, features, merged.sources, merged.scores)
+        result = PerceptionResult(merged.masks, features, merged.sources, merged.scores)
+        self._last = (frame, result)
+        return result
 
     def segment(self, frame: RGBDFrame):
         """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding (also used to render training
         crops that look like the pipeline's own)."""
+        frame = median_filtered_depth(frame, self.config.depth_median_px)
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
             box_masks = check_masks(self.box_segmenter.segment_boxes(frame, boxes.boxes), frame.shape, "box segmenter")

@@ -55,9 +55,15 @@ def _retrieval(args: argparse.Namespace) -> dict:
     from scenarios.bench_perception import BenchConfig, run_retrieval_bench
 
     name, perception = _perception_config(args)
-    result = run_retrieval_bench(BenchConfig(perception=perception))
+    result = run_retrieval_bench(BenchConfig(perception=perception, sensor_noise=args.sensor_noise))
     result["preset"] = name
     return result
+
+
+def _retrieval_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--sensor-noise", action="store_true",
+                        help="retrieval: pass the frames through the robot's D435i sensor model (depth noise, "
+                             "holes, RGB noise), as the closed loop sees them")
 
 
 def _perception(args: argparse.Namespace) -> dict:
@@ -74,7 +80,7 @@ BENCHES: dict[str, Bench] = {
     "planner": Bench("OMPL planning on seeded apartments: plan ms p50/p95, success on reachable pairs, length "
                      "vs grid shortest path, unreachable pairs", _planner, _planner_arguments),
     "retrieval": Bench("held-out renders: ap50, text top1/top3, paraphrase, image and novel-mesh top1, fps "
-                       "(preset 'default' means the embedded models)", _retrieval),
+                       "(preset 'default' means the embedded models)", _retrieval, _retrieval_arguments),
     "perception": Bench("masks + encoding per 424x240 frame: fps, ms_per_frame, masks_per_frame", _perception),
 }
 

@@ -113,3 +113,27 @@ def test_adjacent_fragments_also_get_their_union():
     assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, pair_union_max_fraction=0.03)).masks) == 2
     assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, max_masks_per_frame=2)).masks) == 2
     assert len(add_adjacent_unions(merged_of([left, right], [1, 1]), dataclasses.replace(UNIONS, pair_union_max_fraction=0.0)).masks) == 2
+
+
+def test_pipeline_perceives_a_frame_once():
+    pipeline = PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, feature_dim=32))
+    frame = two_objects()
+    first = pipeline(frame)
+    assert pipeline(frame) is first  # fine search, its detector and the memory share the work
+    again = pipeline(two_objects())  # an equal but new frame is perceived anew
+    assert again is not first and np.array_equal(again.features, first.features)
+
+
+def test_depth_median_removes_noise_and_keeps_holes():
+    from falh.perception.pipeline import median_filtered_depth
+
+    frame = two_objects()
+    rng = np.random.default_rng(0)
+    noisy_depth = (frame.depth + rng.normal(0, 0.04, frame.depth.shape)).astype(np.float32)
+    noisy_depth[5:8, 5:8] = np.nan  # a sensor hole
+    noisy = dataclasses.replace(frame, depth=noisy_depth)
+    out = median_filtered_depth(noisy, 5)
+    flat = (slice(45, 55), slice(40, 70))  # background only
+    assert np.nanstd(out.depth[flat]) < 0.6 * np.nanstd(noisy_depth[flat])
+    assert np.isnan(out.depth[5:8, 5:8]).all() and out.depth.dtype == np.float32
+    assert median_filtered_depth(noisy, 0) is noisy
