@@ -51,10 +51,10 @@ class PerceptionConfig:
     # with a 5 px median (0.62 with two passes; a bilateral on top did not help). Lifting goals
     # uses the raw depth (its largest cluster already rejects the noise).
     depth_median_px: int = 5
-    # Adjacent-fragment unions: after equation (1), every pair of masks at most
-    # pair_union_gap_px empty pixels apart whose union covers at most this share of the image is also proposed, so an
-    # object split into two pieces (by colour, or by a depth step across it) has one mask for all
-    # of it. On bench seeds 4-11 (never the reported 0-3) 0.03 added ~5 masks a frame and raised
+    # Adjacent-fragment unions: after equation (1), every pair of masks at most pair_union_gap_px
+    # empty pixels apart whose union covers at most this share of the image is also proposed, so
+    # an object split into two pieces (by colour, or by a depth step across it) has one mask for
+    # all of it. On bench seeds 4-11 (never the reported 0-3) 0.03 added ~5 masks a frame and raised
     # the share of targets that some mask covers by half from 0.85 to 0.89 (top-1 0.73 -> 0.75).
     # 0 = off. The unions come after the merged masks and within max_masks_per_frame.
     pair_union_max_fraction: float = 0.03

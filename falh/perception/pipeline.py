@@ -96,8 +96,8 @@ class PerceptionPipeline:
         return result
 
     def segment(self, frame: RGBDFrame):
-        """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding (also used to render training
-        crops that look like the pipeline's own)."""
+        """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding
+        (also used to render training crops that look like the pipeline's own)."""
         frame = median_filtered_depth(frame, self.config.depth_median_px)
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
