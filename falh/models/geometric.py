@@ -153,8 +153,12 @@ def _large_parts(on: np.ndarray, pixel_area: np.ndarray, min_area_m2: float) -> 
 def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
     if len(values) < min_count:
         return []
+    values = values[np.isfinite(values)].astype(np.float64)
+    if len(values) < min_count:
+        return []
     lo = np.floor(values.min() / bin_m) * bin_m
-    bins = np.floor((values - lo) / bin_m).astype(np.int64)
+    # Rounding can put the minimum a hair below its own bin's edge: bin -1 would crash bincount.
+    bins = np.maximum(np.floor((values - lo) / bin_m).astype(np.int64), 0)
     counts = np.bincount(bins)
     # Sum of 3 neighbouring bins, so a plane straddling a bin border is still one peak.
     smooth = counts.astype(np.int64).copy()
