@@ -123,3 +123,12 @@ def test_flat_faces_score_below_curved_objects():
     slab_score = boxes.scores[np.abs(centres - 320) < 10]
     assert len(dome_score) == 1 and len(slab_score) == 1
     assert dome_score[0] > 2 * slab_score[0]
+
+
+def test_plane_offset_histogram_survives_float32_rounding_and_holes():
+    from falh.models.geometric import _peaks
+
+    # float32 offsets whose minimum rounds onto its bin's upper edge (bin -1 before the fix)
+    offsets = np.array([-5.88, -5.88, -5.78, np.nan], np.float32)
+    peaks = _peaks(offsets, 0.02, 2)
+    assert len(peaks) >= 1 and abs(peaks[0] - (-5.88)) <= 0.02 + 1e-6
