@@ -96,3 +96,33 @@ def candidate_goal(grid: CostGrid, camera_pose, robot_xy, look_at_xy=None,
     return CandidateGoal(None, target, reason=(
         f"no free pose reachable from the robot with a line of sight to ({target[0]:.2f}, {target[1]:.2f}) "
         f"within {cfg.max_radius_m} m of the candidate pose ({cam.x:.2f}, {cam.y:.2f})"))
+
+
+def nearest_reachable_pose(grid: CostGrid, robot_xy, target_xy, min_distance_m: float) -> Pose2D | None:
+    """The free cell in the robot's free component nearest the target (no line of sight needed),
+    facing it: the last resort when no ring pose sees the target (in a cramped room the object's
+    furniture hides it from every free pose), so the robot at least stops as near as the map allows.
+    None when the robot's component has no cell at least min_distance_m from the target."""
+    robot = as_pose(robot_xy, "robot_xy")
+    target = np.asarray(target_xy, dtype=float).ravel()
+    if target.shape != (2,) or not np.all(np.isfinite(target)):
+        raise NavigationError(f"target_xy must be 2 finite numbers, got {target_xy!r}")
+    robot_cell = grid.world_to_cell(robot.xy)
+    if not grid.inside(*robot_cell):
+        raise NavigationError(f"robot ({robot.x:.2f}, {robot.y:.2f}) is outside the map")
+    labels = free_components(grid)
+    label = labels[robot_cell]
+    if label == 0:
+        escape = nearest_unblocked_cell(grid, robot_cell)
+        if escape is None:
+            return None
+        label = labels[escape]
+    iy, ix = np.nonzero(labels == label)
+    centres = grid.cell_to_world(iy, ix)
+    dist = np.linalg.norm(centres - target, axis=1)
+    dist[dist < min_distance_m] = np.inf
+    best = int(np.argmin(dist))
+    if not np.isfinite(dist[best]):
+        return None
+    d = target - centres[best]
+    return Pose2D(float(centres[best, 0]), float(centres[best, 1]), math.atan2(d[1], d[0]))

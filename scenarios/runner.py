@@ -26,7 +26,7 @@ from falh.localize import CoarseLocalizer, Query
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
-from navigation.candidate_goal import CandidateGoalConfig, candidate_goal
+from navigation.candidate_goal import CandidateGoalConfig, candidate_goal, nearest_reachable_pose
 from navigation.errors import NavigationError
 from navigation.exploration import EXPLORERS, ExplorationSession
 from navigation.types import Pose2D
@@ -412,6 +412,18 @@ class EpisodeRunner:
                 return "reached"
             if status == "timeout":
                 break
+        if status != "timeout":
+            # No ring pose sees the goal (cramped rooms: its furniture hides it from every free
+            # pose): stop as near to it as the map allows; success only asks for 1.5 m.
+            nearest = nearest_reachable_pose(self.session.nav.map.cost_grid(), self.session.pose(), (gx, gy),
+                                             self.config.approach_attempts[0][0])
+            if nearest is not None:
+                try:
+                    status, why = self.session.drive_to(nearest, deadline)
+                except NavigationError as exc:
+                    status, why = "refused", str(exc)
+                if status == "reached":
+                    return "reached the nearest free pose"
         # The robot stays where it got to, facing the goal.
         pose = self.session.pose()
         self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)

@@ -39,3 +39,16 @@ def test_candidate_behind_a_wall_is_reported_without_a_pose():
     assert result.pose is None and "reachable" in result.reason
     with pytest.raises(NavigationError, match="camera_pose must be finite"):
         candidate_goal(grid, (math.nan, 1.0, 0.0), robot_xy=(0.6, 0.6))
+
+
+def test_nearest_reachable_pose_stops_as_near_as_the_robots_free_space_allows():
+    from navigation.candidate_goal import nearest_reachable_pose
+
+    grid = room().truth_cost_grid()
+    target = (5.5, 2.0)  # inside the sealed closet: never reachable, but the wall side is near
+    pose = nearest_reachable_pose(grid, (0.6, 0.6), target, min_distance_m=0.45)
+    assert pose is not None and pose.x < 5.0  # on the robot's side of the closet wall
+    assert math.hypot(pose.x - target[0], pose.y - target[1]) < 1.0
+    assert pose.yaw == pytest.approx(math.atan2(target[1] - pose.y, target[0] - pose.x))
+    # every free cell of the robot's side lies beyond min_distance: none
+    assert nearest_reachable_pose(grid, (0.6, 0.6), target, min_distance_m=50.0) is None
