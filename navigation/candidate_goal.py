@@ -47,6 +47,22 @@ def line_of_sight(grid: CostGrid, from_xy, to_xy, ignore_near_target_m: float) -
     return bool(ok.all() and not np.any(grid.state[iy, ix] == OCCUPIED))
 
 
+def robot_free_component(grid: CostGrid, robot: Pose2D) -> tuple[np.ndarray, int | None]:
+    """Free-component labels and the robot's component (None: the map has no free cell). A robot
+    standing in inflation counts in the component it will be backed out to."""
+    robot_cell = grid.world_to_cell(robot.xy)
+    if not grid.inside(*robot_cell):
+        raise NavigationError(f"robot ({robot.x:.2f}, {robot.y:.2f}) is outside the map")
+    labels = free_components(grid)
+    label = int(labels[robot_cell])
+    if label == 0:
+        escape = nearest_unblocked_cell(grid, robot_cell)
+        if escape is None:
+            return labels, None
+        label = int(labels[escape])
+    return labels, label
+
+
 def candidate_goal(grid: CostGrid, camera_pose, robot_xy, look_at_xy=None,
                    config: CandidateGoalConfig | None = None) -> CandidateGoal:
     cfg = config or CandidateGoalConfig()
@@ -58,17 +74,9 @@ def candidate_goal(grid: CostGrid, camera_pose, robot_xy, look_at_xy=None,
         target = np.asarray(look_at_xy, dtype=float).ravel()
         if target.shape != (2,) or not np.all(np.isfinite(target)):
             raise NavigationError(f"look_at_xy must be 2 finite numbers, got {look_at_xy!r}")
-    robot_cell = grid.world_to_cell(robot.xy)
-    if not grid.inside(*robot_cell):
-        raise NavigationError(f"robot ({robot.x:.2f}, {robot.y:.2f}) is outside the map")
-    labels = free_components(grid)
-    robot_label = labels[robot_cell]
-    if robot_label == 0:
-        # the robot stands in inflation; it will be backed out to the nearest free component
-        escape = nearest_unblocked_cell(grid, robot_cell)
-        if escape is None:
-            return CandidateGoal(None, target, reason="the map has no free cell")
-        robot_label = labels[escape]
+    labels, robot_label = robot_free_component(grid, robot)
+    if robot_label is None:
+        return CandidateGoal(None, target, reason="the map has no free cell")
 
     samples = [cam.xy[None]]
     for r in np.arange(cfg.ring_step_m, cfg.max_radius_m + 1e-9, cfg.ring_step_m):
@@ -107,16 +115,9 @@ def nearest_reachable_pose(grid: CostGrid, robot_xy, target_xy, min_distance_m: 
     target = np.asarray(target_xy, dtype=float).ravel()
     if target.shape != (2,) or not np.all(np.isfinite(target)):
         raise NavigationError(f"target_xy must be 2 finite numbers, got {target_xy!r}")
-    robot_cell = grid.world_to_cell(robot.xy)
-    if not grid.inside(*robot_cell):
-        raise NavigationError(f"robot ({robot.x:.2f}, {robot.y:.2f}) is outside the map")
-    labels = free_components(grid)
-    label = labels[robot_cell]
-    if label == 0:
-        escape = nearest_unblocked_cell(grid, robot_cell)
-        if escape is None:
-            return None
-        label = labels[escape]
+    labels, label = robot_free_component(grid, robot)
+    if label is None:
+        return None
     iy, ix = np.nonzero(labels == label)
     centres = grid.cell_to_world(iy, ix)
     dist = np.linalg.norm(centres - target, axis=1)
