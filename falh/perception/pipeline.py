@@ -65,6 +65,7 @@ class PerceptionPipeline:
         # The last frame's result: fine search, its detector and the memory thread often perceive
         # the same frame one after another, and segmenting + encoding it is most of their cost.
         self._last: tuple[RGBDFrame, PerceptionResult] | None = None
+        self._last_prepared: tuple[RGBDFrame, RGBDFrame] | None = None
 
     @classmethod
     def from_config(cls, config: PerceptionConfig) -> "PerceptionPipeline":
@@ -95,10 +96,20 @@ class PerceptionPipeline:
         self._last = (frame, result)
         return result
 
+    def prepared(self, frame: RGBDFrame) -> RGBDFrame:
+        """The frame as the segmenters see it (depth median-filtered); the same object for the same
+        frame, so a box segmenter called later on it reuses the frame's geometry analysis."""
+        last = self._last_prepared
+        if last is not None and last[0] is frame:
+            return last[1]
+        filtered = median_filtered_depth(frame, self.config.depth_median_px)
+        self._last_prepared = (frame, filtered)
+        return filtered
+
     def segment(self, frame: RGBDFrame):
         """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding
         (also used to render training crops that look like the pipeline's own)."""
-        frame = median_filtered_depth(frame, self.config.depth_median_px)
+        frame = self.prepared(frame)
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
             box_masks = check_masks(self.box_segmenter.segment_boxes(frame, boxes.boxes), frame.shape, "box segmenter")

@@ -137,3 +137,10 @@ def test_depth_median_removes_noise_and_keeps_holes():
     assert np.nanstd(out.depth[flat]) < 0.6 * np.nanstd(noisy_depth[flat])
     assert np.isnan(out.depth[5:8, 5:8]).all() and out.depth.dtype == np.float32
     assert median_filtered_depth(noisy, 0) is noisy
+
+
+def test_prepared_frame_is_computed_once_per_frame():
+    pipeline = PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, feature_dim=32))
+    frame = two_objects()
+    assert pipeline.prepared(frame) is pipeline.prepared(frame)
+    assert pipeline.prepared(frame) is not frame  # the default median filter is on
