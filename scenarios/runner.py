@@ -109,6 +109,7 @@ class EpisodeRunner:
         self.rrd = rrd
         self.progress = progress or (lambda message: None)
         self.episode_id = episode_id or scenario.name
+        self._last_falh_frame: tuple | None = None  # (camera frame, its RGBDFrame)
 
     # ---- set-up -----------------------------------------------------------------------------
     def _check_events(self, apt) -> None:
@@ -162,7 +163,7 @@ class EpisodeRunner:
         with MemoryThread.from_pipeline(memory, pipeline, synchronous=self.config.deterministic) as thread:
             self.thread = thread
             self.localizer = CoarseLocalizer(thread, pipeline.image_encoder, text_encoder, cfg.localizer)
-            session.on_keyframe = lambda frame: thread.submit(_rgbd(frame))
+            session.on_keyframe = lambda frame: thread.submit(self._falh_frame(frame))
             session.on_tick = self._on_tick
             exploration = self._explore()
             self._fire(self.scenario.events_at("after_exploration"), "after exploration")
@@ -350,12 +351,20 @@ class EpisodeRunner:
         found, visit = max(possible, key=lambda p: p[0].score)
         visit["approach"] = self._approach(found.goal.aabb_center, deadline)
         frame = self.session.wait_for_fresh_frame(deadline)
-        close = None if frame is None else self.fine.verify_near(_rgbd(frame), encoded, found.goal.aabb_center,
+        close = None if frame is None else self.fine.verify_near(self._falh_frame(frame), encoded, found.goal.aabb_center,
                                                                   self.config.same_goal_m)
         visit["close_score"] = round(close.score, 4) if close is not None and close.accepted else None
         if close is None or not close.accepted:
             return found
         return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident)
+
+    def _falh_frame(self, frame) -> RGBDFrame:
+        """One FALH frame per camera frame: the memory thread and fine search then hand the
+        perception pipeline the same object, and it segments and encodes that frame once."""
+        last = self._last_falh_frame
+        if last is None or last[0] is not frame:
+            last = self._last_falh_frame = (frame, _rgbd(frame))
+        return last[1]
 
     def _reachable_view(self, cand, robot: Pose2D) -> Pose2D | None:
         grid = self.session.nav.map.cost_grid()
@@ -375,7 +384,7 @@ class EpisodeRunner:
             frame = self.session.wait_for_fresh_frame(deadline)
             if frame is None:
                 break
-            result = self.fine.search(_rgbd(frame), encoded)
+            result = self.fine.search(self._falh_frame(frame), encoded)
             if self.log:
                 self.log.rl.set_time(self.log.rec, self.session.sim_time)
                 masks = result.mask[None] if result.mask is not None else None
