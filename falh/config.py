@@ -59,6 +59,14 @@ class PerceptionConfig:
     # 0 = off. The unions come after the merged masks and within max_masks_per_frame.
     pair_union_max_fraction: float = 0.03
     pair_union_gap_px: int = 1
+    # Masks grow by this many pixels into neighbouring pixels without depth. A D435i voids the
+    # pixels on both sides of every depth jump and the stereo shadow beside each object, so a mask
+    # of valid depth misses an object's rim: ~21 % of a target's pixels on the simulator's D435i
+    # model, ~28 % for objects under 200 px. On bench seeds 4-11 with that sensor model (never the
+    # reported 0-3): 2 px raised the share of targets that some mask covers by half from 0.78 to
+    # 0.86, and top-1 from 0.62 to 0.74 (1 px: 0.71, 3 px: 0.72). Clean renders have no such
+    # holes, so nothing changes there. 0 = off.
+    mask_hole_grow_px: int = 2
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -76,6 +84,7 @@ class PerceptionConfig:
         _check(0.0 <= self.pair_union_max_fraction <= 1.0, "perception.pair_union_max_fraction", "must be in [0, 1]")
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
+        _check(self.mask_hole_grow_px >= 0, "perception.mask_hole_grow_px", "must be >= 0")
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from falh.config import FalhConfig, FineSearchConfig, LiftConfig
 from falh.frames import RGBDFrame
 from falh.geometry import transform_points
 from falh.localize import QueryLike, encode_query
-from falh.perception.interfaces import DETECTORS, TEXT_ENCODERS, OpenVocabDetector, TextEncoder, check_masks
+from falh.perception.interfaces import DETECTORS, TEXT_ENCODERS, OpenVocabDetector, TextEncoder
 from falh.perception.pipeline import PerceptionPipeline
 
 REASON_NO_MASK = "no mask"
@@ -140,8 +140,7 @@ class FineSearch:
         confident = boxes.boxes[boxes.scores >= self.config.detector_confidence]
         if len(confident) == 0:
             return np.zeros((0, *frame.shape), bool)
-        prepared = self.pipeline.prepared(frame)  # the depth the detector's masks were segmented on
-        masks = check_masks(self.pipeline.box_segmenter.segment_boxes(prepared, confident), frame.shape, "box segmenter")
+        masks = self.pipeline.segment_boxes(frame, confident)
         return masks[masks.reshape(len(masks), -1).any(axis=1)]
 
     def _masks(self, frame: RGBDFrame, encoded, prompt_free_only: bool = False) -> tuple[np.ndarray, np.ndarray, str]:

@@ -61,6 +61,24 @@ OBJECT_MIN_EXTENT_M = 0.03
 FLAT_COS = float(np.cos(np.radians(15)))
 FLAT_FREE = 0.4  # up to this share of normals on one face, no penalty
 FLAT_FLOOR = 0.05
+# Normals beside a depth hole (a stereo camera voids both sides of every silhouette) are taken
+# from the depth filled by its farthest neighbour within this many pixels: without it, every hole
+# is ringed by pixels without a normal, i.e. not on any plane, and the ring becomes an "object".
+# On bench seeds 4-11 with the D435i model (never the reported 0-3): ap50 0.33 -> 0.37, top-1
+# 0.74 -> 0.75.
+NORMAL_HOLE_FILL_PX = 2
+# Plane specks: an island enclosed by a plane (>= SPECK_ENCLOSED of the ring SPECK_RING_PX around
+# it lies on planes) whose points sit on the ring's fitted plane (90th percentile of |residual|
+# below max(SPECK_MIN_M, SPECK_NOISE_K z^2): the depth noise of a median-filtered D435i) and whose
+# colour is the ring's (median Lab distance <= SPECK_COLOUR_DE) is a piece of that wall or floor
+# whose noisy normals failed the plane test. A flat object lying on a table differs in colour, so
+# it stays. On seeds 4-11 with sensor noise: ap50 0.37 -> 0.42, 25 -> 22.5 masks per frame; on
+# clean renders: top-3 0.848 -> 0.859, ap50 0.545 -> 0.562 (without the colour test top-3 fell to 0.824).
+SPECK_RING_PX = 2
+SPECK_ENCLOSED = 0.6
+SPECK_MIN_M = 0.015
+SPECK_NOISE_K = 0.006
+SPECK_COLOUR_DE = 10.0
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
 
 
@@ -100,20 +118,29 @@ def _depth_edges(depth: np.ndarray) -> np.ndarray:
     return edges
 
 
+def _camera_to_world(K: np.ndarray, R: np.ndarray, t: np.ndarray, z: np.ndarray) -> list[np.ndarray]:
+    """World x, y, z planes of the back-projected depth z (optical frame -> world by R, t)."""
+    h, w = z.shape
+    xc = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None, :] * z
+    yc = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None] * z
+    return [R[i, 0] * xc + R[i, 1] * yc + R[i, 2] * z + t[i] for i in range(3)]
+
+
 def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
     """World points, camera-facing unit normals, their validity and each pixel's metric area.
     Component-wise (one contiguous (H, W) plane per coordinate): ~3x faster than (H, W, 3) ops."""
-    h, w = frame.shape
     K = frame.K
     z = np.where(valid, frame.depth, np.nan).astype(np.float32)
-    xc = ((np.arange(w, dtype=np.float32) - np.float32(K[0, 2])) / np.float32(K[0, 0]))[None, :] * z
-    yc = ((np.arange(h, dtype=np.float32) - np.float32(K[1, 2])) / np.float32(K[1, 1]))[:, None] * z
     R = frame.T_world_cam[:3, :3].astype(np.float32)
     t = frame.T_world_cam[:3, 3].astype(np.float32)
-    p = [R[i, 0] * xc + R[i, 1] * yc + R[i, 2] * z + t[i] for i in range(3)]
-    # Normals from 2-pixel central differences: less noise than 1-pixel ones, still sharp edges.
+    p = _camera_to_world(K, R, t, z)
+    # Normals from 2-pixel central differences (less noise than 1-pixel ones, still sharp edges),
+    # over the depth with its holes filled from their farthest neighbour.
+    window = np.ones((2 * NORMAL_HOLE_FILL_PX + 1,) * 2, np.uint8)
+    farthest = cv2.dilate(np.where(valid, frame.depth, 0).astype(np.float32), window)
+    z_filled = np.where(valid, z, np.where(farthest > 0, farthest, np.nan)).astype(np.float32)
     dx, dy = [], []
-    for c in p:
+    for c in _camera_to_world(K, R, t, z_filled):
         ddx = np.zeros_like(c)
         ddy = np.zeros_like(c)
         ddx[:, 2:-2] = c[:, 4:] - c[:, :-4]
@@ -237,7 +264,52 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     if CUT_THIN:
         objects = _cut_thin_structures(objects, min_area)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
+    if world is not None:
+        specks, raised_specks = _plane_specks(labels, stats, plane, raised, world, depth, frame.rgb, min_area)
+        if specks.any():
+            plane = plane | specks
+            raised = raised | raised_specks
+            objects[specks] = 0
+            count, labels, stats, _ = cv2.connectedComponentsWithStats(objects, connectivity=4)
     return FrameGeometry(valid, plane, raised, edges, labels.astype(np.int32), stats, depth, world, n)
+
+
+def _plane_specks(labels: np.ndarray, stats: np.ndarray, plane: np.ndarray, raised: np.ndarray, world: np.ndarray,
+                  depth: np.ndarray, rgb: np.ndarray, min_area: int) -> tuple[np.ndarray, np.ndarray]:
+    """The islands that are pieces of the plane around them (see SPECK_ENCLOSED), and those of
+    them that lie on a raised plane (a table top), which stay raised like their plane."""
+    h, w = labels.shape
+    specks = np.zeros((h, w), bool)
+    raised_specks = np.zeros((h, w), bool)
+    r = SPECK_RING_PX
+    kernel = np.ones((2 * r + 1, 2 * r + 1), np.uint8)
+    for label in range(1, len(stats)):
+        x, y, bw, bh, area = (int(v) for v in stats[label])
+        if area < min_area or area > MAX_OBJECT_FRACTION * h * w:
+            continue
+        x0, y0, x1, y1 = max(0, x - r), max(0, y - r), min(w, x + bw + r), min(h, y + bh + r)
+        island = labels[y0:y1, x0:x1] == label
+        ring = cv2.dilate(island.astype(np.uint8), kernel).astype(bool) & ~island
+        ring_plane = ring & plane[y0:y1, x0:x1]
+        if ring_plane.sum() < max(8, SPECK_ENCLOSED * ring.sum()):
+            continue
+        window = world[y0:y1, x0:x1]
+        around, inside = window[ring_plane].astype(np.float64), window[island].astype(np.float64)
+        around, inside = around[np.isfinite(around).all(1)], inside[np.isfinite(inside).all(1)]
+        if len(around) < 8 or len(inside) < 8:
+            continue
+        centre = around.mean(0)
+        normal = np.linalg.svd(around - centre, full_matrices=False)[2][-1]  # the ring's least-squares plane
+        z = float(np.nanmedian(depth[y0:y1, x0:x1][island]))
+        if np.percentile(np.abs((inside - centre) @ normal), 90) >= max(SPECK_MIN_M, SPECK_NOISE_K * z * z):
+            continue  # stands out of the plane: an object
+        lab = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2LAB).astype(np.float32)
+        if np.linalg.norm(np.median(lab[island], 0) - np.median(lab[ring_plane], 0)) > SPECK_COLOUR_DE:
+            continue  # lies on the plane but is not of it: a flat object (a book, a plate)
+        specks[y0:y1, x0:x1] |= island
+        if (ring_plane & raised[y0:y1, x0:x1]).sum() * 2 > ring_plane.sum():
+            raised_specks[y0:y1, x0:x1] |= island
+    return specks, raised_specks
 
 
 def _cut_thin_structures(objects: np.ndarray, min_area: int) -> np.ndarray:

@@ -157,3 +157,27 @@ def add_adjacent_unions(merged: MergedMasks, config: PerceptionConfig) -> Merged
 def _boxes_near(a: tuple, b: tuple, reach: int) -> bool:
     """(y0, y1, x0, x1) boxes within reach pixels of each other (cheap reject before the pixel test)."""
     return a[0] - reach < b[1] and b[0] - reach < a[1] and a[2] - reach < b[3] and b[2] - reach < a[3]
+
+
+
+def grow_into_depth_holes(masks: np.ndarray, depth: np.ndarray, grow_px: int) -> np.ndarray:
+    """Each mask plus the depth-less pixels within grow_px of it: a stereo camera voids an
+    object's silhouette rim, and the object's crop and extent should still include it. Pixels
+    with depth are never added, so a mask cannot grow onto its neighbours."""
+    if grow_px <= 0 or not len(masks):
+        return masks
+    with np.errstate(invalid="ignore"):
+        holes = ~(np.isfinite(depth) & (depth > 0))
+    if not holes.any():
+        return masks
+    kernel = np.ones((2 * grow_px + 1, 2 * grow_px + 1), np.uint8)
+    grown = masks.copy()
+    height, width = depth.shape
+    for mask in grown:
+        y0, y1, x0, x1 = _Boxed(mask).box
+        if y1 == y0:
+            continue
+        y0, y1, x0, x1 = max(0, y0 - grow_px), min(height, y1 + grow_px), max(0, x0 - grow_px), min(width, x1 + grow_px)
+        window = mask[y0:y1, x0:x1]  # a view: growing it grows the mask
+        window |= cv2.dilate(window.astype(np.uint8), kernel).astype(bool) & holes[y0:y1, x0:x1]
+    return grown

@@ -25,7 +25,7 @@ from falh.perception.interfaces import (
     check_features,
     check_masks,
 )
-from falh.perception.merge import add_adjacent_unions, merge_masks
+from falh.perception.merge import add_adjacent_unions, grow_into_depth_holes, merge_masks
 
 
 def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
@@ -107,7 +107,8 @@ class PerceptionPipeline:
         return filtered
 
     def segment(self, frame: RGBDFrame):
-        """The prompt-free masks of equation (1) plus adjacent-fragment unions, before encoding
+        """The prompt-free masks of equation (1) plus adjacent-fragment unions, grown over depth
+        holes at their rims, before encoding
         (also used to render training crops that look like the pipeline's own)."""
         frame = self.prepared(frame)
         boxes = self.box_proposer.propose(frame)
@@ -120,4 +121,12 @@ class PerceptionPipeline:
         full = self.full_segmenter.segment(frame)
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
         merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
-        return add_adjacent_unions(merged, self.config)
+        merged = add_adjacent_unions(merged, self.config)
+        grown = grow_into_depth_holes(merged.masks, frame.depth, self.config.mask_hole_grow_px)
+        return dataclasses.replace(merged, masks=grown)
+
+    def segment_boxes(self, frame: RGBDFrame, boxes: np.ndarray) -> np.ndarray:
+        """Box-guided masks for given boxes (a detector's), prepared and grown as segment()'s are."""
+        prepared = self.prepared(frame)
+        masks = check_masks(self.box_segmenter.segment_boxes(prepared, boxes), frame.shape, "box segmenter")
+        return grow_into_depth_holes(masks, prepared.depth, self.config.mask_hole_grow_px)

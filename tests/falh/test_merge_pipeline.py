@@ -144,3 +144,18 @@ def test_prepared_frame_is_computed_once_per_frame():
     frame = two_objects()
     assert pipeline.prepared(frame) is pipeline.prepared(frame)
     assert pipeline.prepared(frame) is not frame  # the default median filter is on
+
+
+def test_masks_grow_over_depth_holes_but_not_onto_valid_depth():
+    from falh.perception.merge import grow_into_depth_holes
+
+    depth = np.full((H, W), 2.0, np.float32)
+    depth[19, 10:30] = np.nan  # the voided rim under an object
+    depth[10:30, 30:33] = np.nan  # the stereo shadow beside it
+    inner = rect(10, 10, 30, 19)
+    grown = grow_into_depth_holes(inner[None], depth, 2)[0]
+    # the whole rim, and the shadow as far as 2 px from the mask (rows 8-20, columns up to 31)
+    assert np.array_equal(grown & ~inner, rect(10, 19, 30, 20) | rect(30, 10, 32, 21))
+    assert not (grown & ~np.isnan(depth) & ~inner).any()  # valid depth never joins
+    assert np.array_equal(grow_into_depth_holes(inner[None], depth, 0)[0], inner)
+    assert np.array_equal(grow_into_depth_holes(inner[None], np.full((H, W), 2.0, np.float32), 2)[0], inner)

@@ -105,6 +105,24 @@ def test_a_box_on_a_floor_is_segmented(pipeline):
     assert ious and max(ious) > 0.7
 
 
+def test_a_box_whose_silhouette_has_no_depth_keeps_its_rim(pipeline):
+    """A stereo camera voids the pixels on both sides of a depth jump: the mask still covers the
+    whole box (its crop shows all of it), and the floor around it stays out."""
+    h, w, K, T, rgb, depth = _floor_from_above(fx=120.0)
+    depth[50:70, 70:94] = 0.8
+    rgb[50:70, 70:94] = (200, 30, 30)
+    rim = np.zeros((h, w), bool)
+    rim[49:71, 69:95] = True
+    rim[51:69, 71:93] = False
+    depth[rim] = np.nan
+    result = pipeline(RGBDFrame(rgb, depth, K, T, 0.0))
+    truth = np.zeros((h, w), bool)
+    truth[50:70, 70:94] = True
+    best = max(result.masks, key=lambda m: (m & truth).sum())
+    assert (best & truth).sum() == truth.sum()
+    assert (best & ~truth).sum() <= 2 * (truth.shape[0] + truth.shape[1])  # at most the outer rim ring
+
+
 def test_flat_faces_score_below_curved_objects():
     """The geometric prior: a raised flat slab (a furniture face) ranks below a dome of the same
     footprint (an object), seen from 1 m above a floor."""
@@ -132,3 +150,36 @@ def test_plane_offset_histogram_survives_float32_rounding_and_holes():
     offsets = np.array([-5.88, -5.88, -5.78, np.nan], np.float32)
     peaks = _peaks(offsets, 0.02, 2)
     assert len(peaks) >= 1 and abs(peaks[0] - (-5.88)) <= 0.02 + 1e-6
+
+
+def _speck_scene(island_height_m: float, island_colour=(150, 120, 90), plane_around: bool = True):
+    """A floor at z = 0 seen 2 m away, with one 16x16 px island whose points lie island_height_m
+    above it (a patch whose noisy normals failed the plane test, or an object)."""
+    import cv2
+
+    h, w = 60, 80
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    world = np.stack([xs * 0.02, ys * 0.02, np.zeros_like(xs)], axis=-1)
+    island = np.zeros((h, w), bool)
+    island[20:36, 30:46] = True
+    world[island, 2] = island_height_m
+    rgb = np.full((h, w, 3), (150, 120, 90), np.uint8)
+    rgb[island] = island_colour
+    plane = ~island if plane_around else np.zeros((h, w), bool)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(island.astype(np.uint8), connectivity=4)
+    return labels, stats, plane, world, np.full((h, w), 2.0, np.float32), rgb, island
+
+
+def test_a_patch_lying_on_its_plane_in_its_colour_is_plane_not_an_object():
+    from falh.models.geometric import _plane_specks
+
+    def specks(*args, on_table: bool = False, **kwargs):
+        labels, stats, plane, world, depth, rgb, island = _speck_scene(*args, **kwargs)
+        found, raised = _plane_specks(labels, stats, plane, plane if on_table else np.zeros_like(plane), world, depth, rgb, 64)
+        return bool(found[island].all()), bool(found.any()), bool(raised.any())
+
+    assert specks(0.01) == (True, True, False)  # within the depth noise at 2 m: part of the floor
+    assert specks(0.01, on_table=True) == (True, True, True)  # part of a table top stays raised with it
+    assert specks(0.10)[1] is False  # stands 10 cm out of the floor: an object
+    assert specks(0.01, island_colour=(40, 160, 60))[1] is False  # flat, but not the floor's colour
+    assert specks(0.01, plane_around=False)[1] is False  # not enclosed by a plane
