@@ -213,10 +213,12 @@ class MeasureSet:
 def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolution: float,
                         start_xy: tuple[float, float], target_aabbs: list[AABB], radius_m: float) -> float:
     """Shortest 8-connected path length on the ground-truth free grid from start to any free cell within
-    `radius_m` of a target AABB (in the plane). Infinite when no such cell is reachable."""
-    from navigation.grid import FREE, OCCUPIED, build_cost_grid, geodesic_distance
+    `radius_m` of a target AABB (in the plane). Infinite when no such cell is reachable. `free`
+    already holds where the robot centre fits, so it is the blocked layer as it is: inflating it
+    again (even by 0 m, which blocks every cell touching an obstacle) cut one-cell passages that
+    the robot drives through, and made the studio's shortest paths infinite (SPL 0 on success)."""
+    from navigation.grid import FREE, OCCUPIED, CostGrid, geodesic_distance
 
-    grid = build_cost_grid(np.where(free, FREE, OCCUPIED).astype(np.int8), origin_xy, resolution, 0.0)
     ny, nx = free.shape
     gx, gy = np.meshgrid(origin_xy[0] + (np.arange(nx) + 0.5) * resolution, origin_xy[1] + (np.arange(ny) + 0.5) * resolution)
     goal = np.zeros_like(free)
@@ -228,10 +230,10 @@ def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolu
     sy, sx = int((start_xy[1] - origin_xy[1]) // resolution), int((start_xy[0] - origin_xy[0]) // resolution)
     if not (0 <= sy < ny and 0 <= sx < nx) or not goal.any():
         return math.inf
-    if not free[sy, sx]:  # the robot's centre may sit in the clearance band: start from it anyway
-        free = free.copy()
-        free[sy, sx] = True
-        grid = build_cost_grid(np.where(free, FREE, OCCUPIED).astype(np.int8), origin_xy, resolution, 0.0)
+    passable = free.copy()
+    passable[sy, sx] = True  # the robot's centre may sit in the clearance band: start from it anyway
+    grid = CostGrid(blocked=~passable, clearance_m=np.zeros(free.shape), state=np.where(free, FREE, OCCUPIED).astype(np.int8),
+                    origin_xy=tuple(origin_xy), resolution=resolution, inflation_radius_m=0.0)
     dist = geodesic_distance(grid, (sy, sx))
     return float(dist[goal].min())
 

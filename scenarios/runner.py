@@ -331,7 +331,8 @@ class EpisodeRunner:
         record = {"episode": self.episode_id, "query_index": index, "query": label, "kind": spec.kind,
                   "target": spec.target.object or spec.target.category, "relocated": truth.relocated,
                   **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
-                  "reason": reason, "visits": self._score_visits(visits, truth)}
+                  "reason": reason, "start_xy": [round(v, 3) for v in start_true],
+                  "visits": self._score_visits(visits, truth)}
         if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):
             record["shortest_path_m"] = None
         self._event_text(f"query {index} {'SUCCESS' if record['success'] else 'FAILURE'}: {reason}",

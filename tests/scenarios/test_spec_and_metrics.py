@@ -112,3 +112,11 @@ def test_summary_splits_static_and_relocated():
     assert s["episodes"] == 2 and s["queries"] == 3
     assert s["success_rate"] == pytest.approx(2 / 3, abs=1e-4) and s["static"]["success_rate"] == 1.0
     assert s["relocated"]["success_rate"] == 0.5 and s["mean_goal_error_m"] == pytest.approx(0.2)
+
+
+def test_geodesic_passes_one_cell_passages():
+    """`free` already says where the robot centre fits: a one-cell-wide passage is drivable."""
+    free = np.zeros((10, 30), dtype=bool)
+    free[5, :] = True  # a corridor one cell wide
+    d = geodesic_to_targets(free, (0.0, 0.0), 0.1, (0.05, 0.55), [((2.8, 0.5, 0), (2.9, 0.6, 1))], radius_m=0.05)
+    assert abs(d - 2.7) < 1e-6  # to the cell centre 0.05 m short of the target
