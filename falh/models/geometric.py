@@ -2,7 +2,8 @@
 
 No category list and no learned weights: objects are what stands out of the scene's large planes.
 - FrameGeometry: back-projection, world-frame normals, large planes (floor, walls, furniture tops
-  and sides) found as peaks of plane offsets per normal direction, depth discontinuities.
+  and sides) found as peaks of plane offsets per normal direction, depth discontinuities;
+  islands lying on their enclosing plane in its colour rejoin it (stereo noise breaks planes).
 - GeometricBoxProposer (source i, "box proposals"): boxes of the connected non-plane islands.
 - DepthBoxSegmenter (box-guided refinement): inside each box, the non-plane pixels that are
   depth-continuous with the box's nearest dominant surface.
