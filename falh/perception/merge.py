@@ -159,7 +159,6 @@ def _boxes_near(a: tuple, b: tuple, reach: int) -> bool:
     return a[0] - reach < b[1] and b[0] - reach < a[1] and a[2] - reach < b[3] and b[2] - reach < a[3]
 
 
-
 def grow_into_depth_holes(masks: np.ndarray, depth: np.ndarray, grow_px: int) -> np.ndarray:
     """Each mask plus the depth-less pixels within grow_px of it: a stereo camera voids an
     object's silhouette rim, and the object's crop and extent should still include it. Pixels

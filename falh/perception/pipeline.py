@@ -107,9 +107,9 @@ class PerceptionPipeline:
         return filtered
 
     def segment(self, frame: RGBDFrame):
-        """The prompt-free masks of equation (1) plus adjacent-fragment unions, grown over depth
-        holes at their rims, before encoding
-        (also used to render training crops that look like the pipeline's own)."""
+        """The prompt-free masks of equation (1) plus adjacent-fragment unions, grown over the
+        depth holes at their rims, before encoding (also used to render training crops that look
+        like the pipeline's own)."""
         frame = self.prepared(frame)
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
