@@ -124,3 +124,33 @@ def camera_pose_from_ground(pose: Pose2D, height: float, pitch: float = 0.0) -> 
         [[math.cos(pitch), 0.0, math.sin(pitch)], [0.0, 1.0, 0.0], [-math.sin(pitch), 0.0, math.cos(pitch)]]
     )
     return make_transform(R_world_body, [pose.x, pose.y, height]) @ T_BODY_OPTICAL
+
+
+MASK_POINT_SAMPLES = 256  # a median of this many of a mask's pixels is as good as of all of them
+
+
+def mask_points_world(masks: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: np.ndarray,
+                      depth_min_m: float = 0.1, depth_max_m: float = 10.0) -> np.ndarray:
+    """(N, 3) world point per mask: the per-axis median of its back-projected pixels with valid
+    depth (robust to the background pixels a mask edge picks up); NaN for a mask without depth."""
+    out = np.full((len(masks), 3), np.nan)
+    if not len(masks):
+        return out
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(depth) & (depth >= depth_min_m) & (depth <= depth_max_m)
+    K_inv = np.linalg.inv(K)
+    rows_any, cols_any = masks.any(axis=2), masks.any(axis=1)  # bounding boxes: masks are small
+    for i in range(len(masks)):
+        r, c = np.flatnonzero(rows_any[i]), np.flatnonzero(cols_any[i])
+        if len(r) == 0:
+            continue
+        r0, r1, c0, c1 = r[0], r[-1] + 1, c[0], c[-1] + 1
+        rows, cols = np.nonzero(masks[i, r0:r1, c0:c1] & valid[r0:r1, c0:c1])
+        if len(rows) == 0:
+            continue
+        step = max(1, len(rows) // MASK_POINT_SAMPLES)
+        rows, cols = rows[::step] + r0, cols[::step] + c0
+        d = depth[rows, cols].astype(np.float64)
+        cam = d[:, None] * (np.stack([cols, rows, np.ones_like(cols)], axis=1).astype(np.float64) @ K_inv.T)
+        out[i] = np.median(cam, axis=0)
+    return transform_points(validate_rigid(T_world_cam, "T_world_cam"), out)

@@ -31,10 +31,11 @@ from falh.perception.interfaces import NORM_TOLERANCE
 CellKey = tuple[int, int, int]
 
 FILE_FORMAT = "falh-memory"
-FILE_VERSION = 1
-_PAYLOAD = ("features", "counts", "keys", "poses", "T_world_cam", "stamps")
+FILE_VERSION = 2
+_PAYLOAD = ("features", "counts", "keys", "poses", "T_world_cam", "stamps", "points")
 # Per-entry metadata bytes: key (3 int64) + pose (3 f64) + T_world_cam (16 f64) + stamp + row span.
 ENTRY_META_BYTES = 3 * 8 + 3 * 8 + 16 * 8 + 8 + 2 * 8
+POINT_BYTES = 3 * 4  # per feature: its float32 world point
 
 
 def yaw_bin(yaw: float, yaw_bins: int) -> int:
@@ -61,6 +62,9 @@ class MemoryEntry:
     T_world_cam: np.ndarray  # (4, 4) optical frame, read-only
     stamp: float
     features: np.ndarray  # (n, D) float16, unit norm, read-only; n may be 0 (an empty view)
+    # (n, 3) float32 world position of each feature's mask (the median of its depth points),
+    # NaN where the mask had no depth: lets a query tell two views of one object from two objects.
+    points: np.ndarray
 
 
 class MemorySnapshot:
@@ -79,6 +83,8 @@ class MemorySnapshot:
         self.matrix = matrix
         self._counts = counts
         self._nonempty = np.flatnonzero(counts)
+        self._starts = starts
+        self._rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         first = starts[self._nonempty]
         # Segment boundaries: every live entry's first row and one-past-last row, so dead rows
         # between live segments form their own (ignored) segments.
@@ -104,6 +110,45 @@ class MemorySnapshot:
         out = np.full(len(self.entries), -np.inf)
         if len(self._nonempty):
             out[self._nonempty] = np.maximum.reduceat(np.einsum("ij,j->i", self.matrix, t), self._bounds)[self._segment_of]
+        return out
+
+    def _live_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(feature rows, their entry index, their world points) over live entries; built once
+        per snapshot on first use (the snapshot never changes)."""
+        if self._rows is None:
+            counts = self._counts
+            entry_of = np.repeat(np.arange(len(self.entries)), counts)
+            first = np.repeat(self._starts - np.concatenate([[0], np.cumsum(counts)[:-1]]), counts)
+            rows = first + np.arange(int(counts.sum()))
+            pts = [e.points for e in self.entries if len(e.points)]
+            points = np.concatenate(pts).astype(np.float64) if pts else np.zeros((0, 3))
+            self._rows = (rows, entry_of, points)
+        return self._rows
+
+    def best_points(self, query: np.ndarray) -> np.ndarray:
+        """(N, 3) world point of each entry's best-matching feature (NaN without one): where the
+        object behind equation (3)'s s_i is, not where the camera stood."""
+        rows, entry_of, points = self._live_rows()
+        out = np.full((len(self.entries), 3), np.nan)
+        if len(rows):
+            t = np.asarray(query, dtype=np.float32).reshape(-1)
+            sims = np.einsum("ij,j->i", self.matrix[rows], t)
+            order = np.lexsort((-sims, entry_of))  # per entry, best row first
+            first = order[np.r_[True, entry_of[order][1:] != entry_of[order][:-1]]]
+            out[entry_of[first]] = points[first]
+        return out
+
+    def views_near(self, query: np.ndarray, xyz, radius_m: float) -> np.ndarray:
+        """Per entry, the best similarity among its features whose point lies within radius_m of
+        xyz (-inf for entries with none): every stored view's verdict on one object."""
+        rows, entry_of, points = self._live_rows()
+        out = np.full(len(self.entries), -np.inf)
+        if len(rows):
+            with np.errstate(invalid="ignore"):
+                near = np.linalg.norm(points - np.asarray(xyz, dtype=float)[None, :], axis=1) <= radius_m
+            if near.any():
+                t = np.asarray(query, dtype=np.float32).reshape(-1)
+                np.maximum.at(out, entry_of[near], np.einsum("ij,j->i", self.matrix[rows[near]], t))
         return out
 
     def top_k(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> list[tuple[MemoryEntry, float]]:
@@ -150,8 +195,10 @@ class Memory:
     def version(self) -> int:
         return self._version
 
-    def insert(self, features: np.ndarray, T_world_cam: np.ndarray, stamp: float) -> CellKey:
-        """Store one frame's feature set at its cell, overwriting what the cell held."""
+    def insert(self, features: np.ndarray, T_world_cam: np.ndarray, stamp: float,
+               points: np.ndarray | None = None) -> CellKey:
+        """Store one frame's feature set (and, if known, each feature's world point) at its cell,
+        overwriting what the cell held."""
         feats = np.asarray(features)
         if feats.ndim != 2 or feats.shape[1] != self.feature_dim:
             raise FalhError(f"memory insert: expected features (n, {self.feature_dim}), got {feats.shape}")
@@ -162,9 +209,17 @@ class Memory:
             raise FalhError("memory insert: features are not L2-normalised")
         if not math.isfinite(stamp):
             raise FalhError(f"memory insert: stamp must be finite, got {stamp}")
+        if points is None:
+            pts = np.full((len(feats), 3), np.nan, np.float32)
+        else:
+            pts = np.asarray(points, dtype=np.float32)
+            if pts.shape != (len(feats), 3):
+                raise FalhError(f"memory insert: expected points ({len(feats)}, 3) for {len(feats)} features, got {pts.shape}")
+            if np.isinf(pts).any():
+                raise FalhError("memory insert: points contain inf (NaN marks an unknown point)")
         T = validate_rigid(T_world_cam, "memory insert T_world_cam")
         pose, key = self.locate(T)
-        entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)))
+        entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)), _frozen(pts))
         rows = entry.features.astype(np.float32)
         with self._lock:
             old = self._slots.get(key)
@@ -226,7 +281,8 @@ class Memory:
         """Resident bytes: float16 entry features + the allocated float32 query buffer (slack and
         not yet compacted rows included) + per-entry metadata."""
         with self._lock:
-            return self._live * self.feature_dim * 2 + self._buffer.nbytes + len(self._entries) * ENTRY_META_BYTES
+            return (self._live * (self.feature_dim * 2 + POINT_BYTES) + self._buffer.nbytes
+                    + len(self._entries) * ENTRY_META_BYTES)
 
     # ---- persistence -------------------------------------------------------------------
     def _payload(self, snap: MemorySnapshot) -> dict[str, np.ndarray]:
@@ -239,6 +295,7 @@ class Memory:
             "poses": np.array([e.pose.as_array() for e in entries], dtype=np.float64).reshape(-1, 3),
             "T_world_cam": np.array([e.T_world_cam for e in entries], dtype=np.float64).reshape(-1, 4, 4),
             "stamps": np.array([e.stamp for e in entries], dtype=np.float64),
+            "points": np.concatenate([e.points for e in entries]) if entries else np.zeros((0, 3), np.float32),
         }
 
     def save(self, path: str | os.PathLike) -> None:
@@ -275,7 +332,7 @@ class Memory:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:
-                arrays = {name: data[name] for name in (*_PAYLOAD, "header")}
+                arrays = {name: data[name] for name in (*_PAYLOAD, "header") if name in data.files}
         except FileNotFoundError:
             raise FalhError(f"{path}: memory file not found") from None
         except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
@@ -286,8 +343,12 @@ class Memory:
             raise FalhError(f"{path}: corrupt header ({exc})") from None
         if not isinstance(header, dict) or header.get("format") != FILE_FORMAT:
             raise FalhError(f"{path}: not a FALH memory file")
-        if header.get("version") != FILE_VERSION:
-            raise FalhError(f"{path}: format version {header.get('version')!r}, this build reads {FILE_VERSION}")
+        if header.get("version") not in (1, FILE_VERSION):
+            raise FalhError(f"{path}: format version {header.get('version')!r}, this build reads 1 and {FILE_VERSION}")
+        required = _PAYLOAD if header["version"] >= 2 else _PAYLOAD[:-1]  # version 1 had no points
+        missing = [name for name in required if name not in arrays]
+        if missing:
+            raise FalhError(f"{path}: missing arrays {', '.join(missing)}")
         expected = {"feature_dim": feature_dim, "cell_size_m": config.cell_size_m, "yaw_bins": config.yaw_bins}
         for name, value in expected.items():
             if header.get(name) != value:
@@ -302,6 +363,7 @@ class Memory:
             and counts.shape == (n,) and int(counts.sum()) == int(header["n_rows"])
             and arrays["keys"].shape == (n, 3) and arrays["T_world_cam"].shape == (n, 4, 4)
             and arrays["stamps"].shape == (n,)
+            and arrays.get("points", np.zeros((int(header["n_rows"]), 3))).shape == (int(header["n_rows"]), 3)
         )
         if not shapes_ok:
             raise FalhError(f"{path}: array shapes disagree with the header")
@@ -309,7 +371,8 @@ class Memory:
         offsets = np.concatenate([[0], np.cumsum(counts)])
         for i in range(n):
             feats = arrays["features"][offsets[i] : offsets[i + 1]].astype(np.float32)
-            key = memory.insert(feats, arrays["T_world_cam"][i], float(arrays["stamps"][i]))
+            pts = arrays["points"][offsets[i] : offsets[i + 1]] if "points" in arrays else None
+            key = memory.insert(feats, arrays["T_world_cam"][i], float(arrays["stamps"][i]), pts)
             if key != tuple(int(v) for v in arrays["keys"][i]):
                 raise FalhError(f"{path}: entry {i} key {tuple(arrays['keys'][i])} does not match its pose")
         return memory
@@ -317,7 +380,7 @@ class Memory:
 
 def _digest(arrays: dict[str, np.ndarray]) -> str:
     sha = hashlib.sha256()
-    for name in _PAYLOAD:
+    for name in (n for n in _PAYLOAD if n in arrays):
         arr = np.ascontiguousarray(arrays[name])
         sha.update(f"{name}:{arr.dtype.str}:{arr.shape};".encode())
         sha.update(arr.tobytes())

@@ -19,9 +19,11 @@ import numpy as np
 
 from falh.errors import FalhError
 from falh.frames import RGBDFrame
+from falh.geometry import mask_points_world
 from falh.memory import Memory, MemorySnapshot
 
-Perceive = Callable[[RGBDFrame], np.ndarray]
+# A frame's features, or (features, their (n, 3) world points) when the perceiver knows them.
+Perceive = Callable[[RGBDFrame], "np.ndarray | tuple[np.ndarray, np.ndarray]"]
 
 
 class MemoryThreadError(RuntimeError):
@@ -65,8 +67,14 @@ class MemoryThread:
 
     @classmethod
     def from_pipeline(cls, memory: Memory, pipeline, **kwargs) -> "MemoryThread":
-        """Feed the memory with a PerceptionPipeline's features (equation 2's F_t)."""
-        return cls(memory, lambda frame: pipeline(frame).features, **kwargs)
+        """Feed the memory with a PerceptionPipeline's features (equation 2's F_t) and each mask's
+        world point from the frame's depth."""
+
+        def perceive(frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray]:
+            result = pipeline(frame)
+            return result.features, mask_points_world(result.masks, frame.depth, frame.K, frame.T_world_cam)
+
+        return cls(memory, perceive, **kwargs)
 
     # ---- owner side --------------------------------------------------------------------
     def _raise_if_failed(self) -> None:
@@ -147,8 +155,9 @@ class MemoryThread:
         """Called with self._cond held in synchronous mode, released in threaded mode."""
         start = time.perf_counter()
         try:
-            features = self._perceive(frame)
-            self.memory.insert(features, frame.T_world_cam, frame.stamp)
+            perceived = self._perceive(frame)
+            features, points = perceived if isinstance(perceived, tuple) else (perceived, None)
+            self.memory.insert(features, frame.T_world_cam, frame.stamp, points)
         except BaseException as exc:  # noqa: BLE001 - stored and re-raised to the owner
             self._error, self._error_stamp = exc, frame.stamp
             return

@@ -94,3 +94,20 @@ def test_frame_arrays_are_read_only():
     frame = view()
     with pytest.raises(ValueError):
         frame.depth[0, 0] = 1.0
+
+
+def test_mask_points_world_is_the_median_of_the_masks_depth_points():
+    from falh.geometry import mask_points_world
+    from tests.falh.scene import view
+
+    frame = view([("red", 30, 20, 50, 40, 2.0)])  # camera at 1 m height, looking along +x
+    masks = np.zeros((2, *frame.depth.shape), bool)
+    masks[0, 20:40, 30:50] = True
+    masks[0, 0:2, 0:2] = True  # four stray background pixels do not move a median
+    masks[1, 5:8, 5:8] = True
+    depth = frame.depth.copy()
+    depth[5:8, 5:8] = np.nan  # the second mask has no depth
+    points = mask_points_world(masks, depth, frame.K, frame.T_world_cam)
+    assert points[0] == pytest.approx([2.0, 0.0, 1.0], abs=0.03)
+    assert np.isnan(points[1]).all()
+    assert mask_points_world(masks[:0], depth, frame.K, frame.T_world_cam).shape == (0, 3)

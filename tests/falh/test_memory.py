@@ -162,3 +162,51 @@ def test_packed_buffer_survives_overwrites_growth_and_compaction():
     assert np.allclose(now.scores(query), brute(now), atol=1e-6)
     assert np.array_equal(old.scores(query), old_scores) and np.allclose(old_scores, brute(old), atol=1e-6)
     assert len(now.matrix) <= now.feature_rows * 9 // 8 + 64 + 5  # dead rows were compacted away
+
+
+def test_points_locate_each_entrys_best_feature_and_its_views(tmp_path):
+    """best_points gives the world point of each entry's best-matching feature; views_near gives
+    every entry's best score among its features near one point; both survive save / load."""
+    mem = Memory(CFG, DIM)
+    red, blue = unit(DIM, (0, 1)), unit(DIM, (1, 1))
+    mug, cup = np.array([2.0, 1.0, 0.8]), np.array([-3.0, 0.5, 0.4])
+    a = mem.insert(np.stack([red, blue]), cam(0.1, 0.1), 1.0, points=np.stack([mug, cup]))
+    b = mem.insert(np.stack([blue, unit(DIM, (0, 1), (2, 1))]), cam(1.1, 0.1), 2.0, points=np.stack([cup, mug + 0.05]))
+    c = mem.insert(red[None], cam(2.1, 0.1), 3.0)  # no depth: point unknown
+    snap = mem.snapshot()
+    index = {e.key: i for i, e in enumerate(snap.entries)}
+    best = snap.best_points(red)
+    assert np.allclose(best[index[a]], mug) and np.allclose(best[index[b]], mug + 0.05, atol=1e-6)
+    assert np.isnan(best[index[c]]).all()
+    near = snap.views_near(red, mug, 0.1)
+    assert near[index[a]] == pytest.approx(1.0, abs=1e-3) and near[index[b]] == pytest.approx(2 ** -0.5, abs=1e-3)
+    assert near[index[c]] == -np.inf  # its point is unknown, so it says nothing about the mug
+    assert snap.views_near(red, cup, 0.1)[index[a]] == pytest.approx(0.0, abs=1e-3)  # it saw the cup as not red
+    path = tmp_path / "memory.npz"
+    mem.save(path)
+    loaded = Memory.load(path, CFG, DIM).snapshot()
+    reloaded = {e.key: p for e, p in zip(loaded.entries, loaded.best_points(red))}
+    assert all(np.allclose(reloaded[key], best[i], equal_nan=True) for key, i in index.items())
+    with pytest.raises(FalhError, match=r"points \(1, 3\)"):
+        mem.insert(red[None], cam(0, 0), 4.0, points=np.zeros((2, 3)))
+
+
+def test_version_1_files_load_with_unknown_points(tmp_path):
+    """Memories saved before points existed still load; their points are unknown (NaN)."""
+    from falh.memory import _PAYLOAD, _digest
+    import json
+
+    path = tmp_path / "memory.npz"
+    _filled_memory().save(path)
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k != "points"}
+    header = json.loads(arrays.pop("header").tobytes().decode())
+    header.update(version=1, sha256=_digest({k: arrays[k] for k in _PAYLOAD[:-1]}))
+    old = tmp_path / "old.npz"
+    np.savez(old, **arrays, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
+    loaded = Memory.load(old, CFG, DIM).snapshot()
+    assert len(loaded) == 6 and all(np.isnan(e.points).all() for e in loaded.entries)
+    header.update(version=2)  # a version 2 file must have its points
+    np.savez(old, **arrays, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
+    with pytest.raises(FalhError, match="old.npz: missing arrays points"):
+        Memory.load(old, CFG, DIM)

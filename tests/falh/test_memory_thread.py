@@ -159,3 +159,6 @@ def test_pipeline_feeds_the_thread():
         thread.submit(two_objects())
     (entry,) = memory.snapshot().entries
     assert entry.features.shape == (3, 32)
+    # each mask's world point comes from the frame's depth: the red and blue rectangles stand
+    # 2 m and 3 m ahead of a camera at the origin looking along +x, the background 4 m
+    assert sorted(entry.points[:, 0].tolist()) == pytest.approx([2.0, 3.0, 4.0], abs=1e-3)
