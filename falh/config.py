@@ -118,9 +118,16 @@ class LocalizerConfig:
     lambda_per_m: float = 0.05
     # K <= 8: exact Held-Karp (2^8 * 8^2 steps, well under a millisecond); beyond, heuristic.
     exact_max_k: int = 8
+    # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
+    # of one object and collapse into that candidate, so the K candidates are K objects (in the
+    # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps
+    # the paper's top-K cells: in closed loop, object candidates have not yet beaten them.
+    object_separation_m: float = 0.0
 
     def __post_init__(self) -> None:
         _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
+        _check(math.isfinite(self.object_separation_m) and self.object_separation_m >= 0,
+               "localizer.object_separation_m", "must be >= 0")
         _check(math.isfinite(self.lambda_per_m) and self.lambda_per_m > 0, "localizer.lambda_per_m", "must be > 0")
         _check(1 <= self.exact_max_k <= 12, "localizer.exact_max_k", "must be in [1, 12] (2^K states)")
 

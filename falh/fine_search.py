@@ -18,7 +18,7 @@ from scipy.sparse.csgraph import connected_components
 
 from falh.config import FalhConfig, FineSearchConfig, LiftConfig
 from falh.frames import RGBDFrame
-from falh.geometry import transform_points
+from falh.geometry import mask_points_world, transform_points
 from falh.localize import QueryLike, encode_query
 from falh.perception.interfaces import DETECTORS, TEXT_ENCODERS, OpenVocabDetector, TextEncoder
 from falh.perception.pipeline import PerceptionPipeline
@@ -185,6 +185,30 @@ class FineSearch:
                 goal = make_goal(points, float(sims[i]), masks[i])
                 if np.linalg.norm(goal.aabb_center - near) <= radius_m:
                     return self._decide(encoded.query.is_text, float(sims[i]), path, masks[i], goal)
+            if path == PATH_PROMPT_FREE:
+                break
+        return FineResult(False, REASON_NO_MASK, float("nan"), PATH_PROMPT_FREE, None, None)
+
+    def search_near(self, frame: RGBDFrame, query: QueryLike, near_xyz, radius_m: float) -> FineResult:
+        """Fine search for one object the memory placed at near_xyz: of the masks whose world
+        point (the median of their depth points) lies within radius_m of it, the best by <f, t>,
+        lifted. Unlike verify_near, proximity comes first: a close-up has many masks, and the
+        object need not be among the frame's best-scoring few."""
+        encoded = encode_query(query, self.pipeline.image_encoder, self.text_encoder)
+        near = np.asarray(near_xyz, dtype=float)
+        for prompt_free_only in ((False, True) if encoded.query.is_text else (True,)):
+            masks, features, path = self._masks(frame, encoded, prompt_free_only)
+            if len(masks):
+                points = mask_points_world(masks, frame.depth, frame.K, frame.T_world_cam,
+                                           self.config.lift.depth_min_m, self.config.lift.depth_max_m)
+                with np.errstate(invalid="ignore"):
+                    close = np.flatnonzero(np.linalg.norm(points - near[None, :], axis=1) <= radius_m)
+                if len(close):
+                    sims = features[close] @ encoded.vector
+                    i = int(close[int(np.argmax(sims))])
+                    lifted = lift_mask(masks[i], frame, self.config.lift)
+                    goal = make_goal(lifted, float(sims.max()), masks[i]) if len(lifted) else None
+                    return self._decide(encoded.query.is_text, float(sims.max()), path, masks[i], goal)
             if path == PATH_PROMPT_FREE:
                 break
         return FineResult(False, REASON_NO_MASK, float("nan"), PATH_PROMPT_FREE, None, None)

@@ -94,6 +94,7 @@ class Candidate:
     score: float  # s_i of equation (3)
     rank: int  # 0 = best score
     stamp: float
+    object_xyz: np.ndarray | None = None  # world point of the best-matching mask, when known
 
 
 @dataclass(frozen=True)
@@ -250,19 +251,46 @@ class CoarseLocalizer:
     def encode(self, query: QueryLike) -> EncodedQuery:
         return encode_query(query, self.image_encoder, self.text_encoder)
 
-    def _ranked(self, snap: MemorySnapshot, query: QueryLike, visited: Iterable[CellKey]) -> list[Candidate]:
+    def _ranked(self, snap: MemorySnapshot, query: QueryLike, visited: Iterable[CellKey],
+                checked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+        """Top-K cells by s_i; with object_separation_m > 0, at most one cell per object (the best
+        view of it), and none whose object lies near a point already checked."""
         encoded = self.encode(query)
-        best = snap.top_k(encoded.vector, self.config.top_k, frozenset(visited))
-        return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp) for rank, (e, score) in enumerate(best)]
+        k, sep = self.config.top_k, self.config.object_separation_m
+        if sep <= 0:
+            best = snap.top_k(encoded.vector, k, frozenset(visited))
+            return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp) for rank, (e, score) in enumerate(best)]
+        scores = snap.scores(encoded.vector)
+        points = snap.best_points(encoded.vector)
+        skip = frozenset(visited)
+        taken = [np.asarray(p, dtype=float) for p in checked_xyz]
+        out: list[Candidate] = []
+        for i in sorted(np.flatnonzero(np.isfinite(scores)), key=lambda i: (-scores[i], snap.entries[i].key)):
+            e, point = snap.entries[i], points[i]
+            if e.key in skip:
+                continue
+            known = bool(np.isfinite(point).all())
+            if known and any(np.linalg.norm(point - t) <= sep for t in taken):
+                continue  # another view of an object already a candidate (or already checked)
+            if known:
+                taken.append(point)
+            out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp,
+                                 point.copy() if known else None))
+            if len(out) == k:
+                break
+        return out
 
-    def candidates(self, query: QueryLike, visited: Iterable[CellKey] = ()) -> list[Candidate]:
-        """Top-K cells by s_i, best first; [] when the memory is empty."""
-        return self._ranked(self.source.snapshot(), query, visited)
+    def candidates(self, query: QueryLike, visited: Iterable[CellKey] = (),
+                   checked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+        """Top-K candidates by s_i, best first; [] when the memory is empty."""
+        return self._ranked(self.source.snapshot(), query, visited, checked_xyz)
 
-    def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = ()) -> VisitPlan:
-        """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited cells."""
+    def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = (),
+             checked_xyz: Sequence[np.ndarray] = ()) -> VisitPlan:
+        """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited
+        cells and objects near the world points in checked_xyz (already verified or rejected)."""
         snap = self.source.snapshot()
-        ranked = self._ranked(snap, query, visited)
+        ranked = self._ranked(snap, query, visited, checked_xyz)
         order, cost, method = solve_visit_order(
             robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
             self.config.lambda_per_m, self.distance, self.config.exact_max_k,

@@ -125,3 +125,29 @@ def test_over_complete_orderings_scores_only_shift_the_cost():
     order_b, cost_b, _ = solve_visit_order(start, poses, np.zeros(6), LAM)
     assert order_a == order_b
     assert cost_a == pytest.approx(cost_b - float(np.sum(scores)))
+
+
+def _mix(a, b, w):
+    v = w * a + (1.0 - w) * b
+    return (v / np.linalg.norm(v))[None]
+
+
+def test_views_of_one_object_collapse_into_one_candidate():
+    """Three cells see the red mug (points within 0.4 m): one candidate, at its best view; an
+    object already checked is skipped; separation 0 gives the paper's top-K cells."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    mug = np.array([3.0, 0.0, 0.8])
+    best_view = mem.insert(red[None], _cam(1.0, 0.0), 1.0, points=mug[None])
+    mem.insert(_mix(red, blue, 0.9), _cam(2.0, 1.0), 2.0, points=(mug + 0.2)[None])
+    mem.insert(_mix(red, blue, 0.8), _cam(-1.0, 0.0), 3.0, points=(mug - 0.1)[None])
+    other = mem.insert(_mix(red, blue, 0.5), _cam(0.0, 2.0), 4.0, points=np.array([[-2.0, 3.0, 0.5]]))
+    paper = _localizer(mem)
+    loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder, LocalizerConfig(top_k=3, object_separation_m=0.4))
+    ranked = loc.candidates("red")
+    assert [c.key for c in ranked] == [best_view, other]
+    assert np.allclose(ranked[0].object_xyz, mug)
+    assert [c.key for c in loc.candidates("red", checked_xyz=[mug + 0.1])] == [other]
+    assert len(paper.candidates("red")) == 3 and all(c.object_xyz is None for c in paper.candidates("red"))
+    plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0), checked_xyz=[mug])
+    assert [c.key for c in plan.candidates] == [other]
