@@ -36,6 +36,11 @@ class NavigatorConfig:
     # pursuit cutting a corner stays outside the hard inflation; else on the plain inflation.
     preferred_extra_clearance_m: float = 0.08
     escape_timeout_s: float = 6.0
+    # When the plain inflation (radius + safety margin) leaves no path, the goal is planned on
+    # the robot radius plus this much instead: a squeeze through a gap that only the safety margin
+    # closes, as between a studio's furniture. It is also the way back out of such a gap.
+    # None, the default, never squeezes (not yet shown to help the closed loop).
+    squeeze_margin_m: float | None = None
 
 
 class NavCommand(FollowCommand):
@@ -52,6 +57,7 @@ class NavStats:
     escapes: int = 0
     recoveries: int = 0
     margin_plans: int = 0      # plans that kept the preferred extra clearance
+    squeezes: int = 0          # goals planned on the squeeze inflation
 
 
 class Navigator:
@@ -71,6 +77,7 @@ class Navigator:
         self._timeouts = 0
         self._escape: tuple[np.ndarray, float] | None = None
         self._replans_this_goal = 0
+        self._inflation_m: float | None = None  # this goal's inflation when not the map's own
         self.goal_blocked = False   # the last failure was the goal itself becoming blocked
 
     # ------------------------------------------------------------------ sensing
@@ -81,12 +88,33 @@ class Navigator:
         self.map.integrate_depth(depth)
 
     # ------------------------------------------------------------------ goals
-    def set_goal(self, goal, use_yaw: bool = True) -> None:
-        """Refuses (NavigationError) a goal that is outside the map, unmapped or inside an obstacle."""
+    @property
+    def squeeze_inflation_m(self) -> float | None:
+        margin = self.config.squeeze_margin_m
+        return None if margin is None else self.config.occupancy.robot_radius_m + margin
+
+    def cost_grid(self, squeeze: bool = False) -> CostGrid:
+        """The map's grid, or (squeeze=True) the same map inflated by the squeeze radius."""
+        grid = self.map.cost_grid()
+        if squeeze and self.squeeze_inflation_m is not None:
+            return grid.with_inflation(min(self.squeeze_inflation_m, grid.inflation_radius_m))
+        return grid
+
+    def _grid(self) -> CostGrid:
+        grid = self.map.cost_grid()
+        return grid if self._inflation_m is None else grid.with_inflation(self._inflation_m)
+
+    def set_goal(self, goal, use_yaw: bool = True, squeeze: bool = False) -> None:
+        """Refuses (NavigationError) a goal that is outside the map, unmapped or inside an
+        obstacle. squeeze=True plans it on the squeeze inflation from the start (a goal that
+        only the squeeze grid has free)."""
         goal = as_pose(goal, "goal")
-        problem = goal_problem(self.map.cost_grid(), goal.x, goal.y)
+        if squeeze and self.squeeze_inflation_m is None:
+            raise NavigationError("set_goal: squeeze requested but navigator squeeze_margin_m is None")
+        problem = goal_problem(self.cost_grid(squeeze), goal.x, goal.y)
         if problem:
             raise NavigationError(problem)
+        self._inflation_m = self.cost_grid(True).inflation_radius_m if squeeze else None
         self.goal = goal
         self.goal_yaw = goal.yaw if use_yaw else None
         self.status, self.reason = ACTIVE, ""
@@ -109,13 +137,14 @@ class Navigator:
             return NavCommand(0.0, 0.0, IDLE, self.reason)
         if self.status in TERMINAL:
             return NavCommand(0.0, 0.0, self.status, self.reason)
-        grid = self.map.cost_grid()
+        grid = self._grid()
         if self._escape is not None:
             return self._escape_step(pose, t, grid)
         if self._need_plan:
             stop = self._plan(pose, t, grid)
             if stop is not None:
                 return stop
+            grid = self._grid()  # the plan may have switched this goal to the squeeze inflation
         cmd = self.follower.step(pose, t, grid)
         if cmd.status == REACHED:
             return self._finish(REACHED_S, cmd.reason)
@@ -130,7 +159,7 @@ class Navigator:
             stop = self._plan(pose, t, grid)
             if stop is not None:
                 return stop
-            cmd = self.follower.step(pose, t, grid)
+            cmd = self.follower.step(pose, t, self._grid())
         if cmd.status == RECOVERING and cmd.reason.startswith("recovery "):
             self.stats.recoveries += 1
         self.status = ACTIVE
@@ -145,6 +174,10 @@ class Navigator:
         result = self._plan_with_margin(grid, pose)
         if result is None:
             result = self.planner.plan(grid, pose.xy, self.goal.xy)
+        if result.status in ("unreachable", "start_blocked") and self._inflation_m is None:
+            squeezed = self._plan_squeezed(pose)
+            if squeezed is not None:
+                result = squeezed
         self.stats.plans += 1
         self.stats.plan_ms.append(result.plan_ms)
         if result.status == "ok":
@@ -181,6 +214,22 @@ class Navigator:
         if not result.ok:
             return None
         self.stats.margin_plans += 1
+        return result
+
+    def _plan_squeezed(self, pose: Pose2D) -> PlanResult | None:
+        """A plan on the squeeze inflation when it connects the robot to the goal; the goal then
+        stays on that grid (the follower checks the path against it). None leaves the plain
+        result to decide (unreachable, or an escape from the inflated zone)."""
+        tight = self.cost_grid(squeeze=True)
+        if tight.inflation_radius_m >= self.map.cost_grid().inflation_radius_m or tight.blocked_at(pose.xy[None])[0]:
+            return None
+        if goal_problem(tight, self.goal.x, self.goal.y):
+            return None
+        result = self.planner.plan(tight, pose.xy, self.goal.xy)
+        if not result.ok:
+            return None
+        self._inflation_m = tight.inflation_radius_m
+        self.stats.squeezes += 1
         return result
 
     def _escape_step(self, pose: Pose2D, t: float, grid: CostGrid) -> NavCommand:

@@ -1,10 +1,11 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from navigation.errors import NavigationError
-from navigation.navigator import Navigator
+from navigation.navigator import Navigator, NavigatorConfig
 from navigation.types import Pose2D
 from tests.navigation.synthetic import Unicycle, World, closed_loop
 
@@ -100,3 +101,24 @@ def test_low_obstacle_seen_only_by_the_depth_camera_is_driven_around():
     assert run["status"] == "reached", run["reason"]
     assert run["collisions"] == 0
     assert nav.map.cost_grid().blocked_at(np.array([3.5, 1.5]))
+
+
+def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
+    """A 0.6 m door (0.25 m clearance at its centre on the scanned map): closed on the plain inflation (radius 0.225 + margin 0.05), open on the
+    robot radius alone. The navigator squeezes through it, and back out again from the far side."""
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)
+    nav = premapped(world, [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)])
+    nav = Navigator(NavigatorConfig(squeeze_margin_m=0.0), nav.map)
+    assert nav.planner.plan(nav.map.cost_grid(), np.array([1.0, 1.5]), np.array([5.0, 1.5])).status == "unreachable"
+    robot = Unicycle(Pose2D(1.0, 1.5, 0.0))
+    nav.set_goal(Pose2D(5.0, 1.5, 0.0))
+    run = closed_loop(nav, world, robot, max_t=90.0)
+    assert run["status"] == "reached", run["reason"]
+    assert nav.stats.squeezes == 1 and run["collisions"] == 0
+    nav.set_goal(Pose2D(1.0, 1.5, math.pi))  # and back again
+    run = closed_loop(nav, world, robot, max_t=90.0)
+    assert run["status"] == "reached", run["reason"]
+    assert nav.stats.squeezes == 2 and run["collisions"] == 0
+    strict = Navigator(replace(nav.config, squeeze_margin_m=None), nav.map)
+    strict.set_goal(Pose2D(5.0, 1.5, 0.0))
+    assert closed_loop(strict, world, Unicycle(Pose2D(1.0, 1.5, 0.0)), max_t=30.0)["status"] == "unreachable"
