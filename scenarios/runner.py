@@ -40,6 +40,9 @@ from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
 from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
+CANDIDATE_CHECKS = ("view", "object")
+
+
 @dataclass(frozen=True)
 class RunnerConfig:
     control_period_s: float = 0.05  # 20 Hz control, as the follower was tuned
@@ -51,6 +54,9 @@ class RunnerConfig:
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
     look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
+    # An approach that ends farther than this from the goal (success asks for 1.5 m to the
+    # object's box) is retried on the navigator's squeeze inflation.
+    squeeze_beyond_m: float = 1.2
     # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
     # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
     approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(max_radius_m=1.4))
@@ -65,6 +71,23 @@ class RunnerConfig:
     # Sim seconds kept back from the query's limit to approach and re-check the possible goals.
     final_approach_reserve_s: float = 45.0
     same_goal_m: float = 0.5  # a close-up mask this near the chosen goal is the same object
+    # Checking a candidate object from close by: a mask whose lifted centre lies this near the
+    # memory's point for it is that object; and it is confirmed when it scores at most
+    # verify_margin below the memory's score (90 % of true matches in the session-4 suites
+    # scored within 0.12 of their coarse score from the candidate's view).
+    # How a candidate is checked. "view" (the paper): drive to a pose that sees the candidate's
+    # cell, look around, keep views above tau as possible goals, take the best fine score.
+    # "object" (needs localizer.object_separation_m > 0, so candidates carry their object's
+    # point): approach the object, confirm it from close by, rank confirmed objects by memory.
+    candidate_check: str = "view"
+    verify_radius_m: float = 0.4
+    verify_margin: float = 0.12
+    verify_sweep_deg: tuple[float, ...] = (0.0, -25.0, 25.0)
+    view_margin_deg: float = 5.0  # the object stands this far above the image's lower edge
+
+    def __post_init__(self) -> None:
+        if self.candidate_check not in CANDIDATE_CHECKS:
+            raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
 
 
 @dataclass
@@ -262,16 +285,22 @@ class EpisodeRunner:
         self._event_text(f"query {index}: {label}")
         outcome = QueryOutcome()
         visited: set = set()
+        checked: list[np.ndarray] = []  # object points already approached (verified or not)
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
-        possible: list = []  # (accepted fine result, its visit record): goals to choose from
+        verified: list = []  # (fine result, its visit record, memory score): objects confirmed from close by
+        unconfirmed: list = []  # the same for objects seen above tau but not confirmed: a last resort
+        possible: list = []  # (accepted fine result, its visit record): view-path goals to choose from
         reason = "no memory entries"
         # Never more than a quarter of a short query's time: the candidates come first.
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
         while session.sim_time < search_end and len(visits) < self.config.max_candidates_visited:
             self.thread.flush()
             pose = session.sense()
-            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited)
+            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked)
             self._log_plan(encoded, plan)
+            if verified and (not plan.candidates or max(v[2] for v in verified) >= max(c.score for c in plan.candidates)):
+                reason = "verified the best remaining object"
+                break  # no unchecked object scores higher in the memory than one already confirmed
             if not plan.candidates:
                 reason = "no candidate left" if visited else "no memory entries"
                 break
@@ -279,6 +308,13 @@ class EpisodeRunner:
             visited.add(cand.key)
             visit = {"cell": [int(k) for k in cand.key[:2]], "coarse_score": round(float(cand.score), 4)}
             visits.append(visit)
+            if cand.object_xyz is not None:
+                checked.append(cand.object_xyz)
+            if cand.object_xyz is not None and self.config.candidate_check == "object":
+                found, confirmed = self._check_object(cand, encoded, visit, search_end)
+                if found is not None:
+                    (verified if confirmed else unconfirmed).append((found, visit, cand.score))
+                continue
             goal = self._reachable_view(cand, pose)
             if goal is None:
                 visit["status"] = reason = "no reachable pose sees the candidate"
@@ -295,6 +331,7 @@ class EpisodeRunner:
             if found is None or not found.accepted:
                 continue
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
+            checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
             possible.append((found, visit))
             if found.confident:
                 break
@@ -303,14 +340,24 @@ class EpisodeRunner:
                 reason = f"checked {len(visits)} candidates"
             else:
                 reason = "time limit"
-        final = self._choose_goal(possible, encoded, deadline)
-        if final is not None:
-            outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
-            self._log_goal(final, label)
-            reason = ("confident match" if final.confident else
-                      f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
-        elif visits:
-            reason = f"fine search accepted no view at {len(visits)} candidates; last: {reason}"
+        objects = verified or unconfirmed
+        if objects:  # the memory ranks the objects: its many views beat one close-up's score
+            final = self._choose_goal([(found, visit) for found, visit, _ in objects], encoded, deadline,
+                                      rank=[score for _, _, score in objects])
+            if final is not None:
+                outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
+                self._log_goal(final, label)
+                kind = "confirmed" if verified else "seen (none confirmed)"
+                reason = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
+        else:
+            final = self._choose_goal(possible, encoded, deadline)
+            if final is not None:
+                outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
+                self._log_goal(final, label)
+                reason = ("confident match" if final.confident else
+                          f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
+            elif visits:
+                reason = f"fine search accepted no view at {len(visits)} candidates; last: {reason}"
         session.stop()
         session.on_true_pose = None
         final_true = session.rig.true_pose()[:2, 3]
@@ -342,14 +389,16 @@ class EpisodeRunner:
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
 
-    def _choose_goal(self, possible: list, encoded, deadline: float):
-        """The possible goal with the best fine-search score over every candidate visited (the
-        first view above tau is often a distractor), approached, then re-checked from close by
-        for a goal lifted from a nearer, larger view. Close-up scores only refine the goal: on
-        our renders they ran lower for true and false matches alike, so they do not re-rank."""
+    def _choose_goal(self, possible: list, encoded, deadline: float, rank: list[float] | None = None):
+        """The possible goal ranked best (by `rank`, else by its fine-search score over every
+        candidate visited: the first view above tau is often a distractor), approached, then
+        re-checked from close by for a goal lifted from a nearer, larger view. Close-up scores
+        only refine the goal: on our renders they ran lower for true and false matches alike,
+        so they do not re-rank."""
         if not possible:
             return None
-        found, visit = max(possible, key=lambda p: p[0].score)
+        keys = rank if rank is not None else [p[0].score for p in possible]
+        found, visit = possible[int(np.argmax(keys))]
         visit["approach"] = self._approach(found.goal.aabb_center, deadline)
         frame = self.session.wait_for_fresh_frame(deadline)
         close = None if frame is None else self.fine.verify_near(self._falh_frame(frame), encoded, found.goal.aabb_center,
@@ -358,6 +407,57 @@ class EpisodeRunner:
         if close is None or not close.accepted:
             return found
         return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident)
+
+    def _check_object(self, cand, encoded, visit: dict, end: float) -> tuple[FineResult | None, bool]:
+        """Go and look at the object the memory places at the candidate: approach its point, then
+        fine search for a mask there (straight ahead, then a little left and right). The object
+        is confirmed when the fresh evidence, the best of that close-up score and the views the
+        memory thread stored on the way, comes within verify_margin of the memory's score: an
+        object moved away leaves only its support and neighbours, which score far lower. One
+        close-up alone runs lower than the memory's best of many views (a true laptop: 0.35
+        against 0.53). Returns the best close-up above tau (or None) and whether it confirms."""
+        t_start = self.session.sim_time
+        xyz = cand.object_xyz
+        visit["object_xyz"] = [round(float(v), 3) for v in xyz]
+        visit["approach"] = self._approach(xyz, end, self._view_distance(float(xyz[2])))
+        need = cand.score - self.config.verify_margin
+        best = self._sweep(self.config.verify_sweep_deg, end,
+                           lambda frame: self.fine.search_near(frame, encoded, xyz, self.config.verify_radius_m),
+                           lambda best: best.accepted and best.score >= need)
+        if best is not None and not best.accepted:
+            best = None
+        visit["fine_score"] = None if best is None else round(best.score, 4)
+        self.thread.flush()
+        snap = self.thread.snapshot()
+        views = snap.views_near(encoded.vector, xyz, self.config.verify_radius_m)
+        fresh = [v for v, e in zip(views, snap.entries) if e.stamp >= t_start and math.isfinite(v)]
+        visit["fresh_score"] = round(max(fresh), 4) if fresh else None
+        if best is None:
+            visit["status"] = "not seen"
+            return None, False
+        visit["goal_xyz"] = [round(float(v), 3) for v in best.goal.aabb_center]
+        confirmed = max([best.score, *fresh]) >= need
+        visit["status"] = "confirmed" if confirmed else "not confirmed"
+        return best, confirmed
+
+    def _view_distance(self, z: float) -> float:
+        """How far from an object at height z the robot must stand for the camera to see it,
+        from the camera's own geometry (height, pitch, vertical field of view) with a margin:
+        the camera stands 1.15 m high, pitched 12 degrees down, so a 0.4 m high object leaves the
+        image closer than ~1.1 m."""
+        frame = self.session.latest_frame
+        near = self.config.approach_attempts[0][0]
+        if frame is None:
+            return near
+        T = frame.T_world_cam_est
+        axis = T[:3, 2]
+        pitch_down = math.atan2(-axis[2], math.hypot(axis[0], axis[1]))
+        half_fov = math.atan((frame.depth.shape[0] / 2) / frame.K[1, 1])
+        lowest = pitch_down + half_fov - math.radians(self.config.view_margin_deg)
+        if lowest <= 0:
+            raise ScenarioError(f"camera looks {math.degrees(pitch_down):.0f} degrees down with a "
+                                f"{math.degrees(2 * half_fov):.0f} degree field of view: it cannot see below itself")
+        return max(near, (float(T[2, 3]) - z) / math.tan(lowest))
 
     def _falh_frame(self, frame) -> RGBDFrame:
         """One FALH frame per camera frame: the memory thread and fine search then hand the
@@ -377,67 +477,96 @@ class EpisodeRunner:
 
     def _look_around(self, encoded, deadline: float):
         """Fine search at the candidate: straight ahead, then a little left and right."""
+        return self._sweep(self.config.look_around_deg, deadline, lambda frame: self.fine.search(frame, encoded),
+                           lambda best: best.confident)  # sure enough: the rest cannot change the decision
+
+    def _sweep(self, offsets_deg, deadline: float, look: Callable[[RGBDFrame], FineResult],
+               done: Callable[[FineResult], bool]) -> FineResult | None:
+        """Turn through offsets from the current heading; at each, `look` at a fresh frame. The
+        best result (accepted first, then by score) is kept; `done(best)` ends the sweep early."""
         base_yaw = self.session.pose().yaw
         best = None
-        for offset in self.config.look_around_deg:
+        for offset in offsets_deg:
             if offset != 0.0 and not self.session.turn_to(base_yaw + math.radians(offset), deadline):
                 break
             frame = self.session.wait_for_fresh_frame(deadline)
             if frame is None:
                 break
-            result = self.fine.search(self._falh_frame(frame), encoded)
+            result = look(self._falh_frame(frame))
             if self.log:
                 self.log.rl.set_time(self.log.rec, self.session.sim_time)
                 masks = result.mask[None] if result.mask is not None else None
                 self.log.rl.log_camera(self.log.rec, frame.K, frame.T_world_cam_est, frame.rgb, frame.depth, masks)
             if best is None or _better(result, best):
                 best = result
-            if result.confident:
-                break  # sure enough: the rest of the sweep cannot change the decision
+            if done(best):
+                break
         return best
 
-    def _approach(self, goal_xyz, deadline: float) -> str:
+    def _approach(self, goal_xyz, deadline: float, view_distance_m: float | None = None) -> str:
         """Drive to the reachable free pose nearest the goal (at least min_view from it) with a line
         of sight to it, facing it. A ring search around the goal, not around the robot: a sofa
-        cushion's straight-line approach pose is usually inside the sofa."""
+        cushion's straight-line approach pose is usually inside the sofa. When the map's safety
+        margin keeps the robot farther than squeeze_beyond_m, the same search runs on the
+        navigator's squeeze inflation (the robot radius alone): in a studio the margin closes the
+        gaps between furniture that lead to the object. view_distance_m: stand at least this far
+        away, so that the camera sees the object (a low object leaves the image from close by)."""
         pose = self.session.pose()
         gx, gy = float(goal_xyz[0]), float(goal_xyz[1])
-        if math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
+        if view_distance_m is None and math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
             return "already close"
+        outcome = ""
+        for squeeze in (False, True):
+            if squeeze and self.session.nav.squeeze_inflation_m is None:
+                break
+            status, outcome = self._approach_on_grid(gx, gy, deadline, squeeze, view_distance_m)
+            pose = self.session.pose()
+            near_enough = max(self.config.squeeze_beyond_m, (view_distance_m or 0.0) + 0.3)
+            if status == "timeout" or math.hypot(gx - pose.x, gy - pose.y) <= near_enough:
+                break
+        # The robot stays where it got to, facing the goal.
+        pose = self.session.pose()
+        self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
+        return outcome
+
+    def _approach_on_grid(self, gx: float, gy: float, deadline: float, squeeze: bool,
+                          view_distance_m: float | None = None) -> tuple[str, str]:
+        """One approach: the ring poses in turn, then the nearest reachable pose; (status, text)."""
+        prefix = "squeezed: " if squeeze else ""
         status, why = "unreachable", "no approach pose"
-        for min_view, free_radius in self.config.approach_attempts:
-            grid = self.session.nav.map.cost_grid()
-            cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view, target_free_radius_m=free_radius)
+        attempts = self.config.approach_attempts
+        if view_distance_m is not None:
+            attempts = [(max(view_distance_m, d), r) for d, r in attempts]
+        for min_view, free_radius in attempts:
+            grid = self.session.nav.cost_grid(squeeze)
+            cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view, target_free_radius_m=free_radius,
+                                      max_radius_m=max(self.config.approach.max_radius_m, min_view + 1.0))
             goal = candidate_goal(grid, Pose2D(gx, gy, 0.0), self.session.pose(), look_at_xy=(gx, gy), config=cfg)
             if goal.pose is None:
                 why = goal.reason
                 continue
             try:
-                status, why = self.session.drive_to(goal.pose, deadline)
+                status, why = self.session.drive_to(goal.pose, deadline, squeeze=squeeze)
             except NavigationError as exc:  # the planner's map refuses this pose: try the next ring
                 status, why = "refused", str(exc)
                 continue
             if status == "reached":
-                return "reached"
+                return status, prefix + "reached"
             if status == "timeout":
-                break
-        if status != "timeout":
-            # No ring pose sees the goal (cramped rooms: its furniture hides it from every free
-            # pose): stop as near to it as the map allows; success only asks for 1.5 m.
-            nearest = nearest_reachable_pose(self.session.nav.map.cost_grid(), self.session.pose(), (gx, gy),
-                                             self.config.approach_attempts[0][0])
-            if nearest is not None:
-                try:
-                    status, why = self.session.drive_to(nearest, deadline)
-                except NavigationError as exc:
-                    status, why = "refused", str(exc)
-                if status == "reached":
-                    return "reached the nearest free pose"
-        # The robot stays where it got to, facing the goal.
-        pose = self.session.pose()
-        self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
-        return f"{status}: {why}"
+                return status, f"{prefix}{status}: {why}"
+        # No ring pose sees the goal (cramped rooms: its furniture hides it from every free
+        # pose): stop as near to it as the map allows; success only asks for 1.5 m.
+        nearest = nearest_reachable_pose(self.session.nav.cost_grid(squeeze), self.session.pose(), (gx, gy),
+                                         attempts[0][0])
+        if nearest is not None:
+            try:
+                status, why = self.session.drive_to(nearest, deadline, squeeze=squeeze)
+            except NavigationError as exc:
+                status, why = "refused", str(exc)
+            if status == "reached":
+                return status, prefix + "reached the nearest free pose"
+        return status, f"{prefix}{status}: {why}"
 
     def _score_visits(self, visits: list[dict], truth: QueryTruth) -> list[dict]:
         """Scoring side: how far each visit's possible goal was from the nearest target AABB."""

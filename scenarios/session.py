@@ -105,9 +105,10 @@ class RobotSession:
     def stop(self) -> None:
         self.rig.set_velocity(0.0, 0.0)
 
-    def drive_to(self, goal: Pose2D, deadline_s: float, use_yaw: bool = True) -> tuple[str, str]:
-        """Navigate to `goal` until reached / unreachable / stuck or the sim deadline; always stops."""
-        self.nav.set_goal(goal, use_yaw=use_yaw)
+    def drive_to(self, goal: Pose2D, deadline_s: float, use_yaw: bool = True, squeeze: bool = False) -> tuple[str, str]:
+        """Navigate to `goal` until reached / unreachable / stuck or the sim deadline; always stops.
+        squeeze=True plans on the navigator's squeeze inflation (a goal in a gap between furniture)."""
+        self.nav.set_goal(goal, use_yaw=use_yaw, squeeze=squeeze)
         while self.sim_time < deadline_s:
             pose = self.sense()
             cmd = self.nav.step(pose, self.sim_time)

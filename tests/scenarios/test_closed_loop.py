@@ -6,6 +6,7 @@ import json
 import pytest
 from rerun.chunk import RrdReader
 
+from scenarios.errors import ScenarioError
 from scenarios.evaluate import evaluate, read_jsonl
 from scenarios.spec import parse_scenario
 
@@ -111,3 +112,24 @@ def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
     jsonl.write_text(jsonl.read_text() + '{"episode": "tiny", "query_in')
     with pytest.raises(ScenarioError, match="is not JSON"):
         evaluate([folder / "tiny.yaml"], folder / "out", resume=True)
+
+
+def test_object_candidates_are_approached_and_confirmed(monkeypatch):
+    """candidate_check="object": each candidate carries its object's world point from the memory;
+    the robot approaches it and fine search looks for a mask there, confirmed or not."""
+    import dataclasses
+
+    from falh.config import preset
+    from scenarios import runner as runner_module
+
+    with_objects = lambda name: dataclasses.replace(  # noqa: E731
+        preset(name), localizer=dataclasses.replace(preset(name).localizer, object_separation_m=0.4))
+    monkeypatch.setattr(runner_module, "falh_preset", with_objects)
+    spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
+    result = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(candidate_check="object")).run()
+    (rec,) = result.records
+    assert rec["visits"], rec["reason"]
+    for visit in rec["visits"]:
+        assert len(visit["object_xyz"]) == 3 and visit["status"] in ("confirmed", "not confirmed", "not seen")
+    with pytest.raises(ScenarioError, match="candidate_check"):
+        runner_module.RunnerConfig(candidate_check="cells")
