@@ -516,16 +516,17 @@ class EpisodeRunner:
         if view_distance_m is None and math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
             return "already close"
+        passes = (False,) if self.session.nav.squeeze_inflation_m is None else (False, True)
         outcome = ""
-        for squeeze in (False, True):
-            if squeeze and self.session.nav.squeeze_inflation_m is None:
-                break
+        for squeeze in passes:
             status, outcome = self._approach_on_grid(gx, gy, deadline, squeeze, view_distance_m)
+            if status == "timeout":
+                break
             pose = self.session.pose()
             near_enough = max(self.config.squeeze_beyond_m, (view_distance_m or 0.0) + 0.3)
-            if status == "timeout" or math.hypot(gx - pose.x, gy - pose.y) <= near_enough:
-                break
-        # The robot stays where it got to, facing the goal.
+            if status == "reached" and (squeeze == passes[-1] or math.hypot(gx - pose.x, gy - pose.y) <= near_enough):
+                return outcome
+        # Not reached: the robot stays where it got to, facing the goal.
         pose = self.session.pose()
         self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
         return outcome
