@@ -5,7 +5,8 @@ from navigation.errors import NavigationError
 from navigation.exploration import (CameraCoverageExplorer, ExplorationSession, FrontierExplorer, WaypointExplorer,
                                     find_frontiers, frontier_mask)
 from navigation.grid import FREE, free_components
-from navigation.navigator import Navigator
+from navigation.navigator import Navigator, NavigatorConfig
+from navigation.planning import PlannerConfig
 from navigation.occupancy import OccupancyMap
 from navigation.types import Pose2D
 from tests.navigation.synthetic import Unicycle, World, apartment
@@ -36,7 +37,8 @@ def explore(world: World, explorer, camera: bool, max_t: float = 400.0):
     truth = world.truth_cost_grid()
     roomiest = np.unravel_index(np.argmax(np.where(truth.blocked, -1.0, truth.clearance_m)), truth.shape)
     start = Pose2D(*truth.cell_to_world(*roomiest), 0.0)
-    nav = Navigator(start_xy=start.xy)
+    # Iteration-bounded planning: the run must not depend on how busy the machine is.
+    nav = Navigator(NavigatorConfig(planner=PlannerConfig(deterministic=True)), start_xy=start.xy)
     session = ExplorationSession(nav, explorer, use_goal_yaw=camera)
     robot = Unicycle(start)
     t, dt, collisions, k = 0.0, 0.1, 0, 0
