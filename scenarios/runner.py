@@ -41,6 +41,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
 CANDIDATE_CHECKS = ("view", "object")
+GOAL_RANKS = ("fine", "memory")
 
 
 @dataclass(frozen=True)
@@ -80,6 +81,10 @@ class RunnerConfig:
     # "object" (needs localizer.object_separation_m > 0, so candidates carry their object's
     # point): approach the object, confirm it from close by, rank confirmed objects by memory.
     candidate_check: str = "view"
+    # How the view check picks among its possible goals: "fine", the best fine-search score, or
+    # "memory", the best score any stored view gives a mask near the goal (the memory's max over
+    # many views ranked the static suite's objects right for 35/50 queries after exploration).
+    goal_rank: str = "fine"
     verify_radius_m: float = 0.4
     verify_margin: float = 0.12
     verify_sweep_deg: tuple[float, ...] = (0.0, -25.0, 25.0)
@@ -88,6 +93,8 @@ class RunnerConfig:
     def __post_init__(self) -> None:
         if self.candidate_check not in CANDIDATE_CHECKS:
             raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
+        if self.goal_rank not in GOAL_RANKS:
+            raise ScenarioError(f"runner.goal_rank: {self.goal_rank!r} is not one of {', '.join(GOAL_RANKS)}")
 
 
 @dataclass
@@ -350,7 +357,14 @@ class EpisodeRunner:
                 kind = "confirmed" if verified else "seen (none confirmed)"
                 reason = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
-            final = self._choose_goal(possible, encoded, deadline)
+            rank = None
+            if self.config.goal_rank == "memory" and possible:
+                snap = self.thread.snapshot()
+                rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
+                                     initial=-np.inf)) for found, _ in possible]
+                for (_, visit), score in zip(possible, rank):
+                    visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
+            final = self._choose_goal(possible, encoded, deadline, rank=rank)
             if final is not None:
                 outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
                 self._log_goal(final, label)

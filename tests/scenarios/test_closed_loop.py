@@ -133,3 +133,25 @@ def test_object_candidates_are_approached_and_confirmed(monkeypatch):
         assert len(visit["object_xyz"]) == 3 and visit["status"] in ("confirmed", "not confirmed", "not seen")
     with pytest.raises(ScenarioError, match="candidate_check"):
         runner_module.RunnerConfig(candidate_check="cells")
+    with pytest.raises(ScenarioError, match="goal_rank"):
+        runner_module.RunnerConfig(goal_rank="best")
+
+
+def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch):
+    """goal_rank="memory": each possible goal gets the memory's best score for a mask near it."""
+    import dataclasses
+
+    from falh.config import preset
+    from scenarios import runner as runner_module
+
+    accept_all = lambda name: dataclasses.replace(  # noqa: E731 - every view with a mask is a possible goal
+        preset(name), fine_search=dataclasses.replace(preset(name).fine_search, tau=-1.0, confident_text=1.0))
+    monkeypatch.setattr(runner_module, "falh_preset", accept_all)
+    spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
+    config = runner_module.RunnerConfig(goal_rank="memory")
+    (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), config).run().records
+    possible = [v for v in rec["visits"] if "goal_xyz" in v]
+    assert possible, rec["reason"]
+    assert all("memory_score" in v for v in possible)
+    # the frames fine search looked at went into the memory too, so it has seen each goal
+    assert all(v["memory_score"] is not None for v in possible)
