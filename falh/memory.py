@@ -104,13 +104,17 @@ class MemorySnapshot:
         One (N, D) x (D,) product over the whole memory plus one segment max. The product is a
         single-threaded einsum, not `@`: OpenBLAS's threaded gemv slowed down 4-8x (p50 8 ms,
         p99 28 ms at 23k x 384) on 2 cores shared with the simulator, einsum stayed ~1.7 ms."""
-        t = np.asarray(query, dtype=np.float32).reshape(-1)
-        if t.shape != (self.feature_dim,):
-            raise FalhError(f"query feature: expected dimension {self.feature_dim}, got {t.shape[0]}")
+        t = self._query(query)
         out = np.full(len(self.entries), -np.inf)
         if len(self._nonempty):
             out[self._nonempty] = np.maximum.reduceat(np.einsum("ij,j->i", self.matrix, t), self._bounds)[self._segment_of]
         return out
+
+    def _query(self, query: np.ndarray) -> np.ndarray:
+        t = np.asarray(query, dtype=np.float32).reshape(-1)
+        if t.shape != (self.feature_dim,):
+            raise FalhError(f"query feature: expected dimension {self.feature_dim}, got {t.shape[0]}")
+        return t
 
     def _live_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(feature rows, their entry index, their world points) over live entries; built once
@@ -131,8 +135,7 @@ class MemorySnapshot:
         rows, entry_of, points = self._live_rows()
         out = np.full((len(self.entries), 3), np.nan)
         if len(rows):
-            t = np.asarray(query, dtype=np.float32).reshape(-1)
-            sims = np.einsum("ij,j->i", self.matrix[rows], t)
+            sims = np.einsum("ij,j->i", self.matrix, self._query(query))[rows]  # no copy of the rows
             order = np.lexsort((-sims, entry_of))  # per entry, best row first
             first = order[np.r_[True, entry_of[order][1:] != entry_of[order][:-1]]]
             out[entry_of[first]] = points[first]
@@ -147,8 +150,7 @@ class MemorySnapshot:
             with np.errstate(invalid="ignore"):
                 near = np.linalg.norm(points - np.asarray(xyz, dtype=float)[None, :], axis=1) <= radius_m
             if near.any():
-                t = np.asarray(query, dtype=np.float32).reshape(-1)
-                np.maximum.at(out, entry_of[near], np.einsum("ij,j->i", self.matrix[rows[near]], t))
+                np.maximum.at(out, entry_of[near], np.einsum("ij,j->i", self.matrix[rows[near]], self._query(query)))
         return out
 
     def top_k(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> list[tuple[MemoryEntry, float]]:
