@@ -72,10 +72,6 @@ class RunnerConfig:
     # Sim seconds kept back from the query's limit to approach and re-check the possible goals.
     final_approach_reserve_s: float = 45.0
     same_goal_m: float = 0.5  # a close-up mask this near the chosen goal is the same object
-    # Checking a candidate object from close by: a mask whose lifted centre lies this near the
-    # memory's point for it is that object; and it is confirmed when it scores at most
-    # verify_margin below the memory's score (90 % of true matches in the session-4 suites
-    # scored within 0.12 of their coarse score from the candidate's view).
     # How a candidate is checked. "view" (the paper): drive to a pose that sees the candidate's
     # cell, look around, keep views above tau as possible goals, take the best fine score.
     # "object" (needs localizer.object_separation_m > 0, so candidates carry their object's
@@ -85,6 +81,10 @@ class RunnerConfig:
     # "memory", the best score any stored view gives a mask near the goal (the memory's max over
     # many views ranked the static suite's objects right for 35/50 queries after exploration).
     goal_rank: str = "fine"
+    # Checking a candidate object from close by: a mask whose world point lies this near the
+    # memory's point for it is that object; and it is confirmed when it scores at most
+    # verify_margin below the memory's score (90 % of true matches in the session-4 suites
+    # scored within 0.12 of their coarse score from the candidate's view).
     verify_radius_m: float = 0.4
     verify_margin: float = 0.12
     verify_sweep_deg: tuple[float, ...] = (0.0, -25.0, 25.0)
@@ -317,11 +317,11 @@ class EpisodeRunner:
             visits.append(visit)
             if cand.object_xyz is not None:
                 checked.append(cand.object_xyz)
-            if cand.object_xyz is not None and self.config.candidate_check == "object":
-                found, confirmed = self._check_object(cand, encoded, visit, search_end)
-                if found is not None:
-                    (verified if confirmed else unconfirmed).append((found, visit, cand.score))
-                continue
+                if self.config.candidate_check == "object":
+                    found, confirmed = self._check_object(cand, encoded, visit, search_end)
+                    if found is not None:
+                        (verified if confirmed else unconfirmed).append((found, visit, cand.score))
+                    continue
             goal = self._reachable_view(cand, pose)
             if goal is None:
                 visit["status"] = reason = "no reachable pose sees the candidate"
@@ -351,11 +351,8 @@ class EpisodeRunner:
         if objects:  # the memory ranks the objects: its many views beat one close-up's score
             final = self._choose_goal([(found, visit) for found, visit, _ in objects], encoded, deadline,
                                       rank=[score for _, _, score in objects])
-            if final is not None:
-                outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
-                self._log_goal(final, label)
-                kind = "confirmed" if verified else "seen (none confirmed)"
-                reason = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
+            kind = "confirmed" if verified else "seen (none confirmed)"
+            chosen = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
             rank = None
             if self.config.goal_rank == "memory" and possible:
@@ -365,13 +362,15 @@ class EpisodeRunner:
                 for (_, visit), score in zip(possible, rank):
                     visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
             final = self._choose_goal(possible, encoded, deadline, rank=rank)
-            if final is not None:
-                outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
-                self._log_goal(final, label)
-                reason = ("confident match" if final.confident else
-                          f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
-            elif visits:
-                reason = f"fine search accepted no view at {len(visits)} candidates; last: {reason}"
+            chosen = None if final is None else (
+                "confident match" if final.confident else
+                f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
+        if final is not None:
+            outcome.goal_xyz = tuple(float(v) for v in final.goal.aabb_center)
+            self._log_goal(final, label)
+            reason = chosen
+        elif visits:
+            reason = f"fine search accepted no view at {len(visits)} candidates; last: {reason}"
         session.stop()
         session.on_true_pose = None
         final_true = session.rig.true_pose()[:2, 3]
@@ -427,7 +426,7 @@ class EpisodeRunner:
         fine search for a mask there (straight ahead, then a little left and right). The object
         is confirmed when the fresh evidence, the best of that close-up score and the views the
         memory thread stored on the way, comes within verify_margin of the memory's score: an
-        object moved away leaves only its support and neighbours, which score far lower. One
+        object moved away should leave only its support and neighbours, which score lower. One
         close-up alone runs lower than the memory's best of many views (a true laptop: 0.35
         against 0.53). Returns the best close-up above tau (or None) and whether it confirms."""
         t_start = self.session.sim_time
