@@ -257,11 +257,13 @@ class CoarseLocalizer:
         view of it), and none whose object lies near a point already checked."""
         encoded = self.encode(query)
         k, sep = self.config.top_k, self.config.object_separation_m
+        points = snap.best_points(encoded.vector)
         if sep <= 0:
             best = snap.top_k(encoded.vector, k, frozenset(visited))
-            return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp) for rank, (e, score) in enumerate(best)]
+            index = {e.key: i for i, e in enumerate(snap.entries)}
+            return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp, _known(points[index[e.key]]))
+                    for rank, (e, score) in enumerate(best)]
         scores = snap.scores(encoded.vector)
-        points = snap.best_points(encoded.vector)
         skip = frozenset(visited)
         taken = [np.asarray(p, dtype=float) for p in checked_xyz]
         out: list[Candidate] = []
@@ -274,8 +276,7 @@ class CoarseLocalizer:
                 continue  # another view of an object already a candidate (or already checked)
             if known:
                 taken.append(point)
-            out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp,
-                                 point.copy() if known else None))
+            out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp, _known(point)))
             if len(out) == k:
                 break
         return out
@@ -296,3 +297,7 @@ class CoarseLocalizer:
             self.config.lambda_per_m, self.distance, self.config.exact_max_k,
         )
         return VisitPlan(tuple(ranked[i] for i in order), cost, method, snap.version)
+
+
+def _known(point: np.ndarray) -> np.ndarray | None:
+    return point.copy() if np.isfinite(point).all() else None

@@ -41,7 +41,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
 CANDIDATE_CHECKS = ("view", "object")
-GOAL_RANKS = ("fine", "memory")
+GOAL_RANKS = ("fine", "memory", "agreement")
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,10 @@ class RunnerConfig:
     candidate_check: str = "view"
     # How the view check picks among its possible goals: "fine", the best fine-search score, or
     # "memory", the best score any stored view gives a mask near the goal (the memory's max over
-    # many views ranked the static suite's objects right for 35/50 queries after exploration).
+    # many views ranked the static suite's objects right for 35/50 queries after exploration),
+    # or "agreement": the larger of the fine score and the candidate's coarse score when the goal
+    # lies within verify_radius_m of the candidate's best mask (the view confirms what the memory
+    # scored; fresh views of a low object often score well below its best stored view).
     goal_rank: str = "fine"
     # Checking a candidate object from close by: a mask whose world point lies this near the
     # memory's point for it is that object; and it is confirmed when it scores at most
@@ -296,7 +299,7 @@ class EpisodeRunner:
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
         verified: list = []  # (fine result, its visit record, memory score): objects confirmed from close by
         unconfirmed: list = []  # the same for objects seen above tau but not confirmed: a last resort
-        possible: list = []  # (accepted fine result, its visit record): view-path goals to choose from
+        possible: list = []  # (accepted fine result, its visit record, its candidate): view-path goals
         reason = "no memory entries"
         # Never more than a quarter of a short query's time: the candidates come first.
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
@@ -316,6 +319,8 @@ class EpisodeRunner:
             visit = {"cell": [int(k) for k in cand.key[:2]], "coarse_score": round(float(cand.score), 4)}
             visits.append(visit)
             if cand.object_xyz is not None:
+                visit["memory_xyz"] = [round(float(v), 3) for v in cand.object_xyz]
+            if cand.object_xyz is not None and self.localizer.config.object_separation_m > 0:
                 checked.append(cand.object_xyz)
                 if self.config.candidate_check == "object":
                     found, confirmed = self._check_object(cand, encoded, visit, search_end)
@@ -339,7 +344,7 @@ class EpisodeRunner:
                 continue
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
             checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
-            possible.append((found, visit))
+            possible.append((found, visit, cand))
             if found.confident:
                 break
         else:
@@ -354,14 +359,8 @@ class EpisodeRunner:
             kind = "confirmed" if verified else "seen (none confirmed)"
             chosen = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
-            rank = None
-            if self.config.goal_rank == "memory" and possible:
-                snap = self.thread.snapshot()
-                rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
-                                     initial=-np.inf)) for found, _ in possible]
-                for (_, visit), score in zip(possible, rank):
-                    visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
-            final = self._choose_goal(possible, encoded, deadline, rank=rank)
+            rank = self._goal_rank(possible, encoded)
+            final = self._choose_goal([(found, visit) for found, visit, _ in possible], encoded, deadline, rank=rank)
             chosen = None if final is None else (
                 "confident match" if final.confident else
                 f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
@@ -401,6 +400,22 @@ class EpisodeRunner:
             for key in ("success", "spl", "candidates_visited", "time_s"):
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
+
+    def _goal_rank(self, possible: list, encoded) -> list[float] | None:
+        """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""
+        if self.config.goal_rank == "fine" or not possible:
+            return None
+        if self.config.goal_rank == "agreement":
+            # The cell's coarse score counts for a goal only when the goal is the cell's own best mask.
+            return [max(found.score, cand.score) if cand.object_xyz is not None and np.linalg.norm(
+                        np.asarray(found.goal.aabb_center) - cand.object_xyz) <= self.config.verify_radius_m
+                    else found.score for found, _, cand in possible]
+        snap = self.thread.snapshot()
+        rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
+                             initial=-np.inf)) for found, _, _ in possible]
+        for (_, visit, _), score in zip(possible, rank):
+            visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
+        return rank
 
     def _choose_goal(self, possible: list, encoded, deadline: float, rank: list[float] | None = None):
         """The possible goal ranked best (by `rank`, else by its fine-search score over every
@@ -585,8 +600,9 @@ class EpisodeRunner:
     def _score_visits(self, visits: list[dict], truth: QueryTruth) -> list[dict]:
         """Scoring side: how far each visit's possible goal was from the nearest target AABB."""
         for v in visits:
-            if "goal_xyz" in v and truth.target_aabbs:
-                v["goal_error_m"] = round(min(point_to_aabb(v["goal_xyz"], a) for a in truth.target_aabbs), 3)
+            for key, error in (("goal_xyz", "goal_error_m"), ("memory_xyz", "memory_error_m")):
+                if key in v and truth.target_aabbs:
+                    v[error] = round(min(point_to_aabb(v[key], a) for a in truth.target_aabbs), 3)
         return visits
 
     # ---- per-tick hooks ---------------------------------------------------------------------

@@ -148,6 +148,7 @@ def test_views_of_one_object_collapse_into_one_candidate():
     assert [c.key for c in ranked] == [best_view, other]
     assert np.allclose(ranked[0].object_xyz, mug)
     assert [c.key for c in loc.candidates("red", checked_xyz=[mug + 0.1])] == [other]
-    assert len(paper.candidates("red")) == 3 and all(c.object_xyz is None for c in paper.candidates("red"))
+    paper_ranked = paper.candidates("red")  # the paper's top-K cells: every view, each with its best mask's point
+    assert len(paper_ranked) == 3 and paper_ranked[0].key == best_view and np.allclose(paper_ranked[0].object_xyz, mug)
     plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0), checked_xyz=[mug])
     assert [c.key for c in plan.candidates] == [other]
