@@ -7,6 +7,7 @@ the follower's job. A grid reachability test runs first so that unreachable goal
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -48,8 +49,7 @@ class PlannerConfig:
     # exact path after this share of the budget, OMPL's simplifier is seeded with the grid
     # shortest path instead (PlanResult.method says so); 0 disables the seed.
     grid_seed_after_fraction: float = 0.3
-    # OMPL has one process-wide RNG seed that can be set only before its first use; every
-    # Planner in a process must therefore ask for the same one (checked).
+    # Seeds OMPL's random generator afresh before every plan (see _reseed_ompl).
     ompl_seed: int = 0
     check_step_fraction: float = 0.5    # motion checks every fraction * cell size
     # Deterministic: planners stop after a number of iterations, not seconds, and every restart
@@ -64,6 +64,8 @@ class PlannerConfig:
             raise NavigationError(f"unknown planner {self.planner!r}; valid: {', '.join(PLANNERS)}")
         if not (self.time_budget_s > 0 and math.isfinite(self.time_budget_s)):
             raise NavigationError(f"PlannerConfig.time_budget_s must be > 0, got {self.time_budget_s}")
+        if not 0 <= self.ompl_seed < 2**32 - 1:
+            raise NavigationError(f"PlannerConfig.ompl_seed must be in [0, 2**32 - 2], got {self.ompl_seed}")
         if self.restarts < 1:
             raise NavigationError(f"PlannerConfig.restarts must be >= 1, got {self.restarts}")
 
@@ -111,18 +113,24 @@ def goal_problem(grid: CostGrid, x: float, y: float) -> str | None:
     return None
 
 
-_OMPL_SEED: list[int] = []   # the seed given to OMPL in this process (plain int, no OMPL object)
+# OMPL's RNG objects take their seeds from one process-wide generator, so a plan's samples used to
+# depend on how many plans ran before it in the process: a second episode in one process planned
+# differently from the same episode run alone. Re-seeding that generator before every plan makes
+# each plan a function of its inputs and ompl_seed only. OMPL logs an error when the generator is
+# re-seeded after first use ("will not lead to deterministic sampling" across plans, the coupling
+# this removes), so the call runs with OMPL's logging off. The lock keeps a reset and the plan it
+# seeds together when several threads plan.
+_OMPL_LOCK = threading.RLock()
 
 
-def _seed_ompl_once(seed: int) -> None:
+def _reseed_ompl(seed: int) -> None:
     from ompl import util as ou
 
-    if not _OMPL_SEED:
-        ou.RNG.setSeed(int(seed))
-        _OMPL_SEED.append(int(seed))
-    elif _OMPL_SEED[0] != seed:
-        raise NavigationError(f"PlannerConfig.ompl_seed {seed} differs from the seed {_OMPL_SEED[0]} OMPL "
-                              "already uses in this process (OMPL's seed can be set only once)")
+    ou.setLogLevel(ou.LOG_NONE)
+    try:
+        ou.RNG.setSeed(seed + 1)  # OMPL refuses 0 (it used 1 for our default 0 before)
+    finally:
+        ou.setLogLevel(ou.LOG_ERROR)
 
 
 class Planner:
@@ -185,11 +193,14 @@ class Planner:
         return done("ok", path=best, length_m=polyline_length(best), used_ompl=True, method=method)
 
     def _solve_ompl(self, grid: CostGrid, start, goal, t0: float, deadline: float) -> tuple[np.ndarray | None, str]:
-        from ompl import base as ob, geometric as og, util as ou
+        with _OMPL_LOCK:
+            _reseed_ompl(self.config.ompl_seed)
+            return self._solve_seeded(grid, start, goal, t0, deadline)
+
+    def _solve_seeded(self, grid: CostGrid, start, goal, t0: float, deadline: float) -> tuple[np.ndarray | None, str]:
+        from ompl import base as ob, geometric as og
 
         cfg = self.config
-        ou.setLogLevel(ou.LOG_ERROR)
-        _seed_ompl_once(cfg.ompl_seed)
         xmin, ymin, xmax, ymax = grid.extent
         space = ob.RealVectorStateSpace(2)
         bounds = ob.RealVectorBounds(2)

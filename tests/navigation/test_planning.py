@@ -65,3 +65,20 @@ def test_start_inside_inflation_reports_an_escape_point():
     assert result.status == "start_blocked"
     assert not grid.blocked_at(result.escape_xy)
     assert np.linalg.norm(result.escape_xy - np.array([2.8, 0.5])) < 0.2
+
+
+def test_a_plan_depends_on_its_inputs_and_seed_not_on_the_plans_before_it():
+    """OMPL draws every RNG's seed from one process-wide generator; each plan re-seeds it."""
+    grid, other = apartment(1).truth_cost_grid(), two_rooms(door_open=True).truth_cost_grid()
+    free = np.argwhere(~grid.blocked)
+    start, goal = grid.cell_to_world(*free[0]), grid.cell_to_world(*free[-1])
+    planner = Planner(PlannerConfig(deterministic=True, simplify_iterations=2))
+    first = planner.plan(grid, start, goal)
+    for _ in range(3):
+        assert planner.plan(other, (1.0, 0.6), (5.0, 2.4)).status == "ok"
+    again = planner.plan(grid, start, goal)
+    assert first.status == "ok" and np.array_equal(first.path, again.path)
+    reseeded = Planner(PlannerConfig(deterministic=True, simplify_iterations=2, ompl_seed=7)).plan(grid, start, goal)
+    assert reseeded.status == "ok" and not np.array_equal(first.path, reseeded.path)
+    with pytest.raises(NavigationError, match="ompl_seed"):
+        PlannerConfig(ompl_seed=-1)
