@@ -100,11 +100,29 @@ class MemoryConfig:
     # The latest-frame queue: 1 = process only the newest frame (the reference's policy);
     # older frames are stale once a newer pose is available.
     queue_size: int = 1
+    # 0 = the paper's overwrite (F_g <- F_t). Above 0, a revisit keeps each old feature that the
+    # new frame does not refute, i.e. unless the frame shows the feature's world point (inside the
+    # image, within refute_range_m, depth there not in front of it by more than
+    # occlusion_margin_m) and none of its masks lies within this distance of it: an object the new
+    # view does not show, or shows again, keeps its earlier views, and only a view of its empty
+    # place drops them. Why: in closed loop the queries' own views overwrite the exploration views
+    # that ranked the target best (a teddy bear scored 0.50 after exploration, 0.31 two queries on).
+    retain_unrefuted_m: float = 0.0
+    retain_per_object: int = 4  # at most this many features within retain_unrefuted_m of each other, newest first
+    retain_max_features: int = 64  # per cell, newest first: bounds memory at twice a frame's masks
+    refute_range_m: float = 4.0  # farther points are not judged: small objects there get no mask
+    occlusion_margin_m: float = 0.2  # depth this much in front of a point hides it (D435i noise at 3 m ~ 9 cm)
 
     def __post_init__(self) -> None:
         _check(math.isfinite(self.cell_size_m) and self.cell_size_m > 0, "memory.cell_size_m", "must be > 0")
         _check(self.yaw_bins >= 1, "memory.yaw_bins", "must be >= 1")
         _check(self.queue_size >= 1, "memory.queue_size", "must be >= 1")
+        _check(math.isfinite(self.retain_unrefuted_m) and self.retain_unrefuted_m >= 0, "memory.retain_unrefuted_m",
+               "must be >= 0 (0 = the paper's overwrite)")
+        _check(self.retain_per_object >= 1, "memory.retain_per_object", "must be >= 1")
+        _check(self.retain_max_features >= 1, "memory.retain_max_features", "must be >= 1")
+        for name in ("refute_range_m", "occlusion_margin_m"):
+            _check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, f"memory.{name}", "must be > 0")
 
 
 @dataclass(frozen=True)

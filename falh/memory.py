@@ -25,7 +25,7 @@ import numpy as np
 
 from falh.config import MemoryConfig
 from falh.errors import FalhError
-from falh.geometry import Pose2D, camera_ground_pose, validate_rigid
+from falh.geometry import Pose2D, camera_ground_pose, invert, transform_points, validate_rigid
 from falh.perception.interfaces import NORM_TOLERANCE
 
 CellKey = tuple[int, int, int]
@@ -198,9 +198,11 @@ class Memory:
         return self._version
 
     def insert(self, features: np.ndarray, T_world_cam: np.ndarray, stamp: float,
-               points: np.ndarray | None = None) -> CellKey:
+               points: np.ndarray | None = None, depth: np.ndarray | None = None,
+               K: np.ndarray | None = None) -> CellKey:
         """Store one frame's feature set (and, if known, each feature's world point) at its cell,
-        overwriting what the cell held."""
+        overwriting what the cell held; with config.retain_unrefuted_m > 0 the frame's depth and
+        intrinsics decide which old features it refutes (the rest stay)."""
         feats = np.asarray(features)
         if feats.ndim != 2 or feats.shape[1] != self.feature_dim:
             raise FalhError(f"memory insert: expected features (n, {self.feature_dim}), got {feats.shape}")
@@ -221,7 +223,15 @@ class Memory:
                 raise FalhError("memory insert: points contain inf (NaN marks an unknown point)")
         T = validate_rigid(T_world_cam, "memory insert T_world_cam")
         pose, key = self.locate(T)
-        entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats.astype(np.float16)), _frozen(pts))
+        feats16 = feats.astype(np.float16)
+        if self.config.retain_unrefuted_m > 0:
+            if depth is None or K is None:
+                raise FalhError("memory insert: retain_unrefuted_m > 0 needs the frame's depth and K")
+            with self._lock:
+                previous = self._entries.get(key)
+            if previous is not None:
+                feats16, pts = self._retain(previous, feats16, pts, T, np.asarray(depth), np.asarray(K, dtype=float))
+        entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats16), _frozen(pts))
         rows = entry.features.astype(np.float32)
         with self._lock:
             old = self._slots.get(key)
@@ -238,6 +248,31 @@ class Memory:
                 self._compact()
             self._version += 1
         return key
+
+    def _retain(self, previous: MemoryEntry, feats16: np.ndarray, pts: np.ndarray, T_world_cam: np.ndarray,
+                depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The new features, then the previous entry's unrefuted ones, capped newest first."""
+        cfg = self.config
+        old = previous.points.astype(np.float64)
+        keep = np.isfinite(old).all(axis=1)  # an unknown point cannot be judged: the paper drops it
+        if keep.any():
+            fresh = pts[np.isfinite(pts).all(axis=1)].astype(np.float64)
+            again = np.zeros(len(old), bool)
+            if len(fresh):
+                again = (np.linalg.norm(old[:, None, :] - fresh[None, :, :], axis=2) <= cfg.retain_unrefuted_m).any(axis=1)
+            keep &= again | ~_shows(old, T_world_cam, depth, K, cfg.refute_range_m, cfg.occlusion_margin_m)
+        all_feats = np.concatenate([feats16, previous.features[keep]])
+        all_pts = np.concatenate([pts, previous.points[keep]])
+        chosen: list[int] = []
+        for i, p in enumerate(all_pts):
+            if i >= len(pts) and len(chosen) >= cfg.retain_max_features:
+                break  # the new frame's own features are never cut
+            if i >= len(pts) and chosen and np.isfinite(p).all():
+                near = np.linalg.norm(all_pts[chosen].astype(np.float64) - p, axis=1) <= cfg.retain_unrefuted_m
+                if int(near.sum()) >= cfg.retain_per_object:
+                    continue
+            chosen.append(i)
+        return all_feats[chosen], all_pts[chosen]
 
     def _grow(self, needed: int) -> None:
         """A new, larger buffer: snapshots keep reading the old one, which never changes."""
@@ -378,6 +413,28 @@ class Memory:
             if key != tuple(int(v) for v in arrays["keys"][i]):
                 raise FalhError(f"{path}: entry {i} key {tuple(arrays['keys'][i])} does not match its pose")
         return memory
+
+
+def _shows(points_world: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray, K: np.ndarray,
+           max_range_m: float, occlusion_margin_m: float) -> np.ndarray:
+    """Per point: does this frame show its place (inside the image, in range, with depth there
+    that is not in front of it by more than the margin)?"""
+    cam = transform_points(invert(T_world_cam), points_world)
+    z = cam[:, 2]
+    out = np.zeros(len(points_world), bool)
+    ahead = (z > 1e-3) & (z <= max_range_m)
+    if not ahead.any():
+        return out
+    idx = np.flatnonzero(ahead)
+    u = np.floor(K[0, 0] * cam[idx, 0] / z[idx] + K[0, 2]).astype(np.int64)
+    v = np.floor(K[1, 1] * cam[idx, 1] / z[idx] + K[1, 2]).astype(np.int64)
+    h, w = depth.shape[:2]
+    inside = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    idx, u, v = idx[inside], u[inside], v[inside]
+    d = depth[v, u].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        out[idx] = np.isfinite(d) & (d > 0) & (d >= z[idx] - occlusion_margin_m)
+    return out
 
 
 def _digest(arrays: dict[str, np.ndarray]) -> str:

@@ -157,7 +157,7 @@ class MemoryThread:
         try:
             perceived = self._perceive(frame)
             features, points = perceived if isinstance(perceived, tuple) else (perceived, None)
-            self.memory.insert(features, frame.T_world_cam, frame.stamp, points)
+            self.memory.insert(features, frame.T_world_cam, frame.stamp, points, frame.depth, frame.K)
         except BaseException as exc:  # noqa: BLE001 - stored and re-raised to the owner
             self._error, self._error_stamp = exc, frame.stamp
             return

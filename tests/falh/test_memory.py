@@ -210,3 +210,41 @@ def test_version_1_files_load_with_unknown_points(tmp_path):
     np.savez(old, **arrays, header=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8))
     with pytest.raises(FalhError, match="old.npz: missing arrays points"):
         Memory.load(old, CFG, DIM)
+
+
+def _view(z_ahead: float, shape=(48, 64)) -> tuple[np.ndarray, np.ndarray]:
+    """A flat depth image z_ahead metres away everywhere, and pinhole intrinsics for it."""
+    h, w = shape
+    return np.full(shape, z_ahead, np.float32), np.array([[40.0, 0, w / 2], [0, 40.0, h / 2], [0, 0, 1]])
+
+
+def test_retained_features_survive_unless_a_view_of_their_place_has_no_mask_there():
+    cfg = MemoryConfig(cell_size_m=0.5, yaw_bins=8, retain_unrefuted_m=0.25, retain_per_object=2)
+    mem = Memory(cfg, DIM)
+    ahead, behind = np.array([2.1, 0.1, 1.0]), np.array([-2.0, 0.1, 1.0])  # camera at (0.1, 0.1), 1 m up, facing +x
+    old = np.stack([unit(DIM, (0, 1)), unit(DIM, (1, 1))])
+    depth, K = _view(2.0)
+    key = mem.insert(old, cam(0.1, 0.1), 1.0, np.stack([ahead, behind]), depth, K)
+    # Seen again (a new mask 10 cm away): both old features stay, after the new one.
+    mem.insert(unit(DIM, (2, 1))[None], cam(0.2, 0.1), 2.0, (ahead + [0.0, 0.1, 0.0])[None], depth, K)
+    assert len(mem.entry(key).features) == 3
+    assert mem.snapshot().scores(unit(DIM, (0, 1)))[0] == pytest.approx(1.0, abs=1e-3)
+    # Hidden behind something 1 m in front of it: kept.
+    mem.insert(unit(DIM, (3, 1))[None], cam(0.1, 0.1), 3.0, np.full((1, 3), np.nan), *_view(1.0))
+    assert len(mem.entry(key).features) == 1 + 2 + 1  # new, two views of the object ahead, the one behind
+    # Seen a third time: at most retain_per_object views of it, newest first (the oldest goes);
+    # the feature without a point cannot be judged and goes too.
+    mem.insert(unit(DIM, (5, 1))[None], cam(0.1, 0.1), 3.5, ahead[None], depth, K)
+    assert len(mem.entry(key).features) == 3
+    assert mem.snapshot().scores(unit(DIM, (0, 1)))[0] < 0.5
+    # Its place in plain view, no mask near it: the object left; the point behind the camera stays.
+    mem.insert(unit(DIM, (4, 1))[None], cam(0.1, 0.1), 4.0, np.full((1, 3), np.nan), depth, K)
+    entry = mem.entry(key)
+    assert len(entry.features) == 2 and np.allclose(entry.points[1], behind)
+    assert mem.snapshot().scores(unit(DIM, (5, 1)))[0] < 0.5
+    with pytest.raises(FalhError, match="depth and K"):
+        mem.insert(old, cam(0.1, 0.1), 5.0, np.stack([ahead, behind]))
+    paper = Memory(CFG, DIM)  # the default: a revisit replaces the cell's features
+    paper.insert(old, cam(0.1, 0.1), 1.0, np.stack([ahead, behind]), depth, K)
+    paper.insert(unit(DIM, (2, 1))[None], cam(0.2, 0.1), 2.0, ahead[None], depth, K)
+    assert len(paper.entry(key).features) == 1
