@@ -5,7 +5,8 @@ Synthetic on purpose: memory cost depends on how many (cell, yaw bin) entries a 
 creates and how many masks a frame yields, not on what the pixels show. The trajectory is a
 lawn-mower sweep (rows 1 m apart, 0.4 m/s, 5 Hz frames), a 360 deg look-around every 4 m and a
 second, perpendicular sweep that revisits cells; each frame stores 10-20 unit float16 features of
-dimension 384 (the later default encoder's width). Perception itself is benched separately.
+dimension 384 (the default encoder's width), located on the fixed objects in view (one per 2 m^2),
+so that memory.retain_unrefuted_m keeps what a real revisit would. Perception is benched separately.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from falh.config import FalhConfig, MemoryConfig
 from falh.frames import RGBDFrame
-from falh.geometry import Pose2D, camera_pose_from_ground
+from falh.geometry import Pose2D, camera_pose_from_ground, invert, transform_points
 from falh.localize import solve_visit_order
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
@@ -31,6 +32,10 @@ LOOK_AROUND_EVERY_M = 4.0
 TURN_RAD_PER_FRAME = 0.3  # 1.5 rad/s at 5 Hz
 CAMERA_HEIGHT_M = 0.9
 HEADING_JITTER_RAD = 0.05
+
+HFOV_RAD = math.radians(69.0)  # the D435i's colour camera
+VIEW_RANGE_M = 4.0
+M2_PER_OBJECT = 2.0  # the synthetic scene's object density (the sim's apartments: ~1.5-3 m^2 each)
 
 TARGETS = {"mb_per_20m2": 8.0, "query_ms_p50_200m2": 2.0, "order_ms_k8": 5.0}
 
@@ -91,14 +96,39 @@ def _unit_rows(rng: np.random.Generator, n: int, dim: int) -> np.ndarray:
     return feats / np.linalg.norm(feats, axis=1, keepdims=True)
 
 
+def _view_points(objects: np.ndarray, T_world_cam: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """World points for a frame's n features: the objects in view (nearest first, 3 cm of noise),
+    NaN for features beyond them; so revisits see the same objects again, as a real scene does."""
+    cam = transform_points(invert(T_world_cam), objects)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        seen = (cam[:, 2] > 0.3) & (cam[:, 2] <= VIEW_RANGE_M) & (np.abs(cam[:, 0] / cam[:, 2]) <= math.tan(HFOV_RAD / 2))
+    order = np.flatnonzero(seen)[np.argsort(cam[seen, 2])][:n]
+    out = np.full((n, 3), np.nan)
+    out[: len(order)] = objects[order] + rng.normal(0.0, 0.03, (len(order), 3))
+    return out
+
+
 def build_memory(site: Site, config: MemoryConfig, dim: int, seed: int, masks=(10, 20)) -> tuple[Memory, int]:
     rng = np.random.default_rng(seed)
+    place_rng = np.random.default_rng(seed + 1)  # its own stream: the features stay those of earlier benches
+    objects = np.column_stack([place_rng.uniform(0, site.width_m, int(site.area_m2 / M2_PER_OBJECT)),
+                               place_rng.uniform(0, site.depth_m, int(site.area_m2 / M2_PER_OBJECT)),
+                               place_rng.uniform(0.0, 1.0, int(site.area_m2 / M2_PER_OBJECT))])
+    depth, K = _far_view()
     memory = Memory(config, dim)
     poses = exploration_trajectory(site, seed)
     for i, pose in enumerate(poses):
         n = int(rng.integers(masks[0], masks[1] + 1))
-        memory.insert(_unit_rows(rng, n, dim), camera_pose_from_ground(pose, CAMERA_HEIGHT_M), i / FRAME_HZ)
+        T = camera_pose_from_ground(pose, CAMERA_HEIGHT_M)
+        memory.insert(_unit_rows(rng, n, dim), T, i / FRAME_HZ, _view_points(objects, T, n, place_rng), depth, K)
     return memory, len(poses)
+
+
+def _far_view() -> tuple[np.ndarray, np.ndarray]:
+    """A depth image with nothing nearer than the view range: every object in view is shown."""
+    w, h = 64, 36
+    fx = (w / 2) / math.tan(HFOV_RAD / 2)
+    return np.full((h, w), VIEW_RANGE_M + 2.0, np.float32), np.array([[fx, 0, w / 2], [0, fx, h / 2], [0, 0, 1]])
 
 
 def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
@@ -109,10 +139,11 @@ def _percentiles_ms(samples: list[float]) -> tuple[float, float]:
 def _refresh_ms(memory: Memory, repeats: int = 50) -> float:
     """p50 of overwrite-one-entry + snapshot: what an online re-rank pays after the memory changed."""
     entry = memory.snapshot().entries[0]
+    depth, K = _far_view()
     samples = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        memory.insert(entry.features.astype(np.float32), entry.T_world_cam, entry.stamp)
+        memory.insert(entry.features.astype(np.float32), entry.T_world_cam, entry.stamp, entry.points, depth, K)
         memory.snapshot()
         samples.append(time.perf_counter() - t0)
     return _percentiles_ms(samples)[0]

@@ -225,6 +225,10 @@ PRESETS: dict[str, FalhConfig] = {
     "test-doubles": FalhConfig(perception=TEST_DOUBLES_PERCEPTION),
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
+    # Revisits keep the earlier views of objects they do not refute (memory.retain_unrefuted_m):
+    # more closed-loop successes than the paper's overwrite, for up to ~1.3x the memory
+    # (docs/scenarios.md).
+    "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

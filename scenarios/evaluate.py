@@ -8,6 +8,7 @@ skips those episodes.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sys
@@ -18,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from falh.config import preset
 from scenarios.errors import ScenarioError
 from scenarios.metrics import summarise
 from scenarios.runner import EpisodeRunner, RunnerConfig
@@ -51,8 +53,10 @@ def _print_progress(message: str) -> None:
 
 
 def _run_one(path: str, runner_config: RunnerConfig, rrd_dir: str | None, rrd_file: str | None = None,
-             verbose: bool = False) -> tuple[str, list[dict], dict, float]:
+             verbose: bool = False, falh_preset: str | None = None) -> tuple[str, list[dict], dict, float]:
     scenario = load_scenario(path)
+    if falh_preset is not None:
+        scenario = dataclasses.replace(scenario, falh_preset=falh_preset)
     eid = _episode_id(Path(path))
     rrd = rrd_file or (os.path.join(rrd_dir, f"{eid}.rrd") if rrd_dir else None)
     result = EpisodeRunner(scenario, runner_config, rrd=rrd, episode_id=eid,
@@ -101,7 +105,10 @@ class EvalResult:
 
 def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = False, runner_config: RunnerConfig | None = None,
              rrd_dir: Path | None = None, progress: Callable[[str], None] | None = None, single_rrd: Path | None = None,
-             ray_address: str | None = None) -> EvalResult:
+             ray_address: str | None = None, falh_preset: str | None = None) -> EvalResult:
+    """falh_preset, when given, replaces every scenario's own (an ablation over a whole suite)."""
+    if falh_preset is not None:
+        preset(falh_preset)  # an unknown name fails here, listing the valid ones
     verbose = progress is not None  # episodes in worker processes report their own steps then
     progress = progress or (lambda m: None)
     runner_config = runner_config or RunnerConfig()
@@ -141,15 +148,15 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
 
     rrd = str(rrd_dir) if rrd_dir else None
     if ray_address is not None:
-        for outcome in _run_on_ray(ray_address, [str(f) for f in todo], runner_config, rrd):
+        for outcome in _run_on_ray(ray_address, [str(f) for f in todo], runner_config, rrd, falh_preset):
             collect(outcome)
     else:
-        # One fresh process per episode, whatever the worker count: OMPL's RNG is process-wide and
-        # seeded once, so sharing a process between episodes would make results depend on order.
+        # One fresh process per episode, whatever the worker count: no simulator, planner or
+        # encoder state carries from one episode to the next.
         with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1, initializer=_exit_with_parent,
                                  initargs=(os.getpid(),)) as pool:
-            futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None, verbose)
-                       for f in todo]
+            futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None, verbose,
+                                   falh_preset) for f in todo]
             try:
                 for fut in as_completed(futures):
                     collect(fut.result())
@@ -161,21 +168,23 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
     summary = summarise(records)
     summary["wall_s"] = round(time.perf_counter() - wall0, 1)
     summary["workers"] = workers
+    summary["falh_preset"] = falh_preset  # None: each scenario's own
     summary["jsonl"] = str(jsonl)
     write_summary(out_dir, summary, records)
     return EvalResult(records, summary)
 
 
-def _run_on_ray(address: str, paths: list[str], runner_config: RunnerConfig, rrd_dir: str | None):
+def _run_on_ray(address: str, paths: list[str], runner_config: RunnerConfig, rrd_dir: str | None,
+                falh_preset: str | None = None):
     """The same episodes as remote tasks; `address` is a Ray cluster address or "local"."""
     try:
         import ray
     except ImportError:
         raise ScenarioError("--ray needs the optional extra: pip install 'falh-sim[ray]'") from None
     ray.init(address=None if address == "local" else address, ignore_reinit_error=True, log_to_driver=False)
-    # max_calls=1: a fresh worker process per episode, as locally (OMPL's RNG is process-wide).
+    # max_calls=1: a fresh worker process per episode, as locally.
     remote = ray.remote(max_calls=1)(_run_one)
-    pending = [remote.remote(p, runner_config, rrd_dir) for p in paths]
+    pending = [remote.remote(p, runner_config, rrd_dir, None, False, falh_preset) for p in paths]
     while pending:  # yield each episode as it ends, so its records reach the JSONL at once
         ready, pending = ray.wait(pending, num_returns=1)
         yield ray.get(ready[0])

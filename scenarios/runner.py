@@ -41,7 +41,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
 CANDIDATE_CHECKS = ("view", "object")
-GOAL_RANKS = ("fine", "memory", "agreement")
+GOAL_RANKS = ("fine", "memory")
 
 
 @dataclass(frozen=True)
@@ -79,10 +79,7 @@ class RunnerConfig:
     candidate_check: str = "view"
     # How the view check picks among its possible goals: "fine", the best fine-search score, or
     # "memory", the best score any stored view gives a mask near the goal (the memory's max over
-    # many views ranked the static suite's objects right for 35/50 queries after exploration),
-    # or "agreement": the larger of the fine score and the candidate's coarse score when the goal
-    # lies within verify_radius_m of the candidate's best mask (the view confirms what the memory
-    # scored; fresh views of a low object often score well below its best stored view).
+    # many views ranked the static suite's objects right for 35/50 queries after exploration).
     goal_rank: str = "fine"
     # Checking a candidate object from close by: a mask whose world point lies this near the
     # memory's point for it is that object; and it is confirmed when it scores at most
@@ -299,7 +296,7 @@ class EpisodeRunner:
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
         verified: list = []  # (fine result, its visit record, memory score): objects confirmed from close by
         unconfirmed: list = []  # the same for objects seen above tau but not confirmed: a last resort
-        possible: list = []  # (accepted fine result, its visit record, its candidate): view-path goals
+        possible: list = []  # (accepted fine result, its visit record): view-path goals to choose from
         reason = "no memory entries"
         # Never more than a quarter of a short query's time: the candidates come first.
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
@@ -344,7 +341,7 @@ class EpisodeRunner:
                 continue
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
             checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
-            possible.append((found, visit, cand))
+            possible.append((found, visit))
             if found.confident:
                 break
         else:
@@ -360,7 +357,7 @@ class EpisodeRunner:
             chosen = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
             rank = self._goal_rank(possible, encoded)
-            final = self._choose_goal([(found, visit) for found, visit, _ in possible], encoded, deadline, rank=rank)
+            final = self._choose_goal(possible, encoded, deadline, rank=rank)
             chosen = None if final is None else (
                 "confident match" if final.confident else
                 f"best of {len(possible)} possible goals at {len(visits)} candidates (score {final.score:.3f})")
@@ -405,15 +402,10 @@ class EpisodeRunner:
         """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""
         if self.config.goal_rank == "fine" or not possible:
             return None
-        if self.config.goal_rank == "agreement":
-            # The cell's coarse score counts for a goal only when the goal is the cell's own best mask.
-            return [max(found.score, cand.score) if cand.object_xyz is not None and np.linalg.norm(
-                        np.asarray(found.goal.aabb_center) - cand.object_xyz) <= self.config.verify_radius_m
-                    else found.score for found, _, cand in possible]
         snap = self.thread.snapshot()
         rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
-                             initial=-np.inf)) for found, _, _ in possible]
-        for (_, visit, _), score in zip(possible, rank):
+                             initial=-np.inf)) for found, _ in possible]
+        for (_, visit), score in zip(possible, rank):
             visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
         return rank
 

@@ -20,6 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="results folder (default falh-results/<suite>)")
     p.add_argument("--resume", action="store_true", help="keep finished episodes in the results folder and run the rest")
     p.add_argument("--rrd-dir", help="write one Rerun recording per episode into this folder")
+    p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
     p.add_argument("--json", action="store_true")
 
 
@@ -29,7 +30,8 @@ def run(args: argparse.Namespace) -> dict:
         raise ScenarioError("--workers must be >= 1")
     out = Path(args.out) if args.out else Path("falh-results") / Path(args.suite.rstrip("/")).name
     result = evaluate(files, out, workers=args.workers, resume=args.resume, progress=reporter(args),
-                      rrd_dir=Path(args.rrd_dir) if args.rrd_dir else None, ray_address=args.ray)
+                      rrd_dir=Path(args.rrd_dir) if args.rrd_dir else None, ray_address=args.ray,
+                      falh_preset=args.falh_preset)
     if not args.json:
         print(markdown_table(result.summary, result.records))
     return result.summary

@@ -15,13 +15,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="scenario YAML (see docs/scenarios.md)")
     p.add_argument("--rrd", help="write a Rerun recording of the episode here")
     p.add_argument("--out", default="falh-results", help="folder for queries.jsonl, summary.json, summary.md")
+    p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
     p.add_argument("--json", action="store_true")
 
 
 def run(args: argparse.Namespace) -> dict:
     path = Path(args.file)
     result = evaluate([path], Path(args.out), workers=1, progress=reporter(args),
-                      single_rrd=Path(args.rrd) if args.rrd else None)
+                      single_rrd=Path(args.rrd) if args.rrd else None, falh_preset=args.falh_preset)
     if not args.json:
         print(markdown_table(result.summary, result.records))
     return result.summary

@@ -156,3 +156,32 @@ def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch
     # its lifted cluster); which goals come up depends on OMPL's process-wide RNG, which earlier
     # episodes in this process have advanced, so only the form is checked here.
     assert all("memory_score" in v and (v["memory_score"] is None or -1.0 <= v["memory_score"] <= 1.0) for v in possible)
+
+
+def test_falh_preset_override_replaces_each_scenarios_own(tmp_path, monkeypatch):
+    """`eval --falh-preset NAME`: one ablation over a whole suite; an unknown name fails up front."""
+    from types import SimpleNamespace
+
+    import yaml
+
+    import scenarios.evaluate as ev
+    from falh.errors import FalhError
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(TINY))
+    with pytest.raises(FalhError, match="valid presets: .*retain"):
+        evaluate([path], tmp_path / "out", falh_preset="no-such-preset")
+    assert not (tmp_path / "out").exists()
+    seen = []
+
+    class Capture:
+        def __init__(self, scenario, *args, **kwargs):
+            seen.append(scenario.falh_preset)
+
+        def run(self):
+            return SimpleNamespace(records=[], exploration={}, wall_s=0.0)
+
+    monkeypatch.setattr(ev, "EpisodeRunner", Capture)
+    ev._run_one(str(path), ev.RunnerConfig(), None, falh_preset="retain")
+    ev._run_one(str(path), ev.RunnerConfig(), None)
+    assert seen == ["retain", "test-doubles"]
