@@ -226,8 +226,8 @@ PRESETS: dict[str, FalhConfig] = {
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
     # Revisits keep the earlier views of objects they do not refute (memory.retain_unrefuted_m):
-    # more closed-loop successes than the paper's overwrite, for up to ~1.3x the memory
-    # (docs/scenarios.md).
+    # static suite 30/50 against 23/50 for the paper's overwrite, for 1.4-3.4x the memory by the
+    # last query (docs/scenarios.md). Not the default: the memory bench's 8 MB per 20 m^2 goes to 8.3.
     "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
