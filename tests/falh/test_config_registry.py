@@ -9,6 +9,7 @@ from falh.registry import Registry
 def test_presets_build_and_differ_from_default():
     assert set(PRESETS) >= {"default", "paper", "fast"}
     assert preset("paper").memory.yaw_bins == 1
+    assert preset("retain").memory.retain_unrefuted_m > 0 and FalhConfig().memory.retain_unrefuted_m == 0
     assert preset("default") == FalhConfig()
 
 
@@ -47,7 +48,7 @@ def test_bad_overrides_name_the_field(data, words):
 
 
 def test_unknown_preset_lists_valid():
-    with pytest.raises(FalhError, match="default, embedded, fast, paper, test-doubles"):
+    with pytest.raises(FalhError, match="default, embedded, fast, paper, retain, test-doubles"):
         preset("nope")
 
 
