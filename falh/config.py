@@ -226,8 +226,9 @@ PRESETS: dict[str, FalhConfig] = {
     # The paper's pure (x, y) cells (one feature set per cell, no yaw bins).
     "paper": FalhConfig(memory=MemoryConfig(yaw_bins=1)),
     # Revisits keep the earlier views of objects they do not refute (memory.retain_unrefuted_m):
-    # static suite 30/50 against 23/50 for the paper's overwrite, for 1.4-3.4x the memory by the
-    # last query (docs/scenarios.md). Not the default: the memory bench's 8 MB per 20 m^2 goes to 8.3.
+    # static suite 30/50 against 23/50 for the paper's overwrite, but relocated targets 10/25
+    # against 13/25 (a kept view of a moved object lingers), and 1.4-3.4x the memory
+    # (docs/scenarios.md). So a preset for static scenes, not the default.
     "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
