@@ -1,7 +1,8 @@
 """Robot-centric grid memory (paper III-A, equations 2-3).
 
 Each frame's feature set F_t and camera pose p_t go to the cell g = Gamma(p_t) =
-(floor(x / s), floor(y / s), yaw_bin); a revisit overwrites (F_g <- F_t, p_g <- p_t).
+(floor(x / s), floor(y / s), yaw_bin); a revisit overwrites (F_g <- F_t, p_g <- p_t), or, with
+memory.retain_unrefuted_m > 0, keeps the old features that the new frame does not refute.
 Queries run on an immutable MemorySnapshot whose packed (N, D) float32 matrix makes equation (3)
 one matrix product followed by a segment max, instead of the reference's per-row Python loop.
 Entries keep float16 features (the stored, saved form); the packed float32 buffer is the query
