@@ -257,13 +257,13 @@ class CoarseLocalizer:
         view of it), and none whose object lies near a point already checked."""
         encoded = self.encode(query)
         k, sep = self.config.top_k, self.config.object_separation_m
-        points = snap.best_points(encoded.vector)
         if sep <= 0:
-            best = snap.top_k(encoded.vector, k, frozenset(visited))
-            index = {e.key: i for i, e in enumerate(snap.entries)}
-            return [Candidate(e.key, e.pose, e.T_world_cam, score, rank, e.stamp, _known(points[index[e.key]]))
-                    for rank, (e, score) in enumerate(best)]
+            best, scores = snap.top_k_indices(encoded.vector, k, frozenset(visited))
+            points = snap.best_points(encoded.vector, best)  # only the K candidates' rows
+            return [Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), rank, e.stamp, _known(points[i]))
+                    for rank, (i, e) in enumerate((i, snap.entries[i]) for i in best)]
         scores = snap.scores(encoded.vector)
+        points = snap.best_points(encoded.vector)
         skip = frozenset(visited)
         taken = [np.asarray(p, dtype=float) for p in checked_xyz]
         out: list[Candidate] = []

@@ -21,6 +21,7 @@ import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -130,13 +131,21 @@ class MemorySnapshot:
             self._rows = (rows, entry_of, points)
         return self._rows
 
-    def best_points(self, query: np.ndarray) -> np.ndarray:
+    def best_points(self, query: np.ndarray, entries: Sequence[int] | None = None) -> np.ndarray:
         """(N, 3) world point of each entry's best-matching feature (NaN without one): where the
-        object behind equation (3)'s s_i is, not where the camera stood."""
+        object behind equation (3)'s s_i is, not where the camera stood. `entries` (indices)
+        limits the work to those entries, e.g. the top-K candidates; the rest stay NaN."""
         rows, entry_of, points = self._live_rows()
         out = np.full((len(self.entries), 3), np.nan)
+        t = self._query(query)
+        if entries is not None:
+            pick = np.isin(entry_of, np.asarray(entries, dtype=np.int64))
+            rows, entry_of, points = rows[pick], entry_of[pick], points[pick]
         if len(rows):
-            sims = np.einsum("ij,j->i", self.matrix, self._query(query))[rows]  # no copy of the rows
+            if entries is None:
+                sims = np.einsum("ij,j->i", self.matrix, t)[rows]  # one product, no copy of the rows
+            else:
+                sims = np.einsum("ij,j->i", self.matrix[rows], t)
             order = np.lexsort((-sims, entry_of))  # per entry, best row first
             first = order[np.r_[True, entry_of[order][1:] != entry_of[order][:-1]]]
             out[entry_of[first]] = points[first]
@@ -156,6 +165,11 @@ class MemorySnapshot:
 
     def top_k(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> list[tuple[MemoryEntry, float]]:
         """The k best entries with features, best first; ties broken by key for determinism."""
+        ordered, scores = self.top_k_indices(query, k, exclude)
+        return [(self.entries[i], float(scores[i])) for i in ordered]
+
+    def top_k_indices(self, query: np.ndarray, k: int, exclude: frozenset | set = frozenset()) -> tuple[list[int], np.ndarray]:
+        """top_k as entry indices, with every entry's score."""
         scores = self.scores(query)
         if exclude:
             for i, entry in enumerate(self.entries):
@@ -164,8 +178,7 @@ class MemorySnapshot:
         valid = np.flatnonzero(np.isfinite(scores))
         if len(valid) > k:
             valid = valid[np.argpartition(-scores[valid], k - 1)[:k]]
-        ordered = sorted(valid, key=lambda i: (-scores[i], self.entries[i].key))
-        return [(self.entries[i], float(scores[i])) for i in ordered]
+        return sorted(valid, key=lambda i: (-scores[i], self.entries[i].key)), scores
 
 
 # Query buffer growth / compaction: grow by 1/8 (+64 rows, ~4 frames) so the slack stays small;
