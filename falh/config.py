@@ -110,6 +110,16 @@ class MemoryConfig:
     retain_unrefuted_m: float = 0.0
     retain_per_object: int = 4  # at most this many features within retain_unrefuted_m of each other, newest first
     retain_max_features: int = 64  # per cell, newest first: bounds memory at twice a frame's masks
+    # 0 = each frame judges only its own cell's stored features (above). Above 0, every frame also
+    # judges every other cell's: a feature whose place this frame shows, from no farther than the
+    # view that stored it plus forget_range_slack_m, with no mask of this frame within this
+    # distance, is dropped wherever it is stored. Why: a moved object's old place is usually seen
+    # empty from a cell other than the ones that saw it, so its views would otherwise linger
+    # until each of those cells is revisited at the same heading.
+    forget_refuted_m: float = 0.0
+    # A farther view than the one that stored a feature is weaker evidence (small objects get no
+    # mask at a distance), so it may refute only within this slack.
+    forget_range_slack_m: float = 0.5
     refute_range_m: float = 4.0  # farther points are not judged: small objects there get no mask
     occlusion_margin_m: float = 0.2  # depth this much in front of a point hides it (D435i noise at 3 m ~ 9 cm)
 
@@ -119,6 +129,10 @@ class MemoryConfig:
         _check(self.queue_size >= 1, "memory.queue_size", "must be >= 1")
         _check(math.isfinite(self.retain_unrefuted_m) and self.retain_unrefuted_m >= 0, "memory.retain_unrefuted_m",
                "must be >= 0 (0 = the paper's overwrite)")
+        _check(math.isfinite(self.forget_refuted_m) and self.forget_refuted_m >= 0, "memory.forget_refuted_m",
+               "must be >= 0 (0 = judge only the frame's own cell)")
+        _check(math.isfinite(self.forget_range_slack_m) and self.forget_range_slack_m >= 0,
+               "memory.forget_range_slack_m", "must be >= 0")
         _check(self.retain_per_object >= 1, "memory.retain_per_object", "must be >= 1")
         _check(self.retain_max_features >= 1, "memory.retain_max_features", "must be >= 1")
         for name in ("refute_range_m", "occlusion_margin_m"):
@@ -230,6 +244,11 @@ PRESETS: dict[str, FalhConfig] = {
     # against 13/25 (a kept view of a moved object lingers), and 1.4-3.4x the memory
     # (docs/scenarios.md). So a preset for static scenes, not the default.
     "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
+    # retain, and every frame also drops other cells' views of places it shows empty
+    # (memory.forget_refuted_m), so a moved object's kept views do not linger.
+    "retain-forget": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25, forget_refuted_m=0.25)),
+    # The paper's overwrite plus that cross-cell forgetting.
+    "forget": FalhConfig(memory=MemoryConfig(forget_refuted_m=0.25)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

@@ -2,7 +2,8 @@
 
 Each frame's feature set F_t and camera pose p_t go to the cell g = Gamma(p_t) =
 (floor(x / s), floor(y / s), yaw_bin); a revisit overwrites (F_g <- F_t, p_g <- p_t), or, with
-memory.retain_unrefuted_m > 0, keeps the old features that the new frame does not refute.
+memory.retain_unrefuted_m > 0, keeps the old features that the new frame does not refute; with
+memory.forget_refuted_m > 0 every frame also drops the features of other cells that it refutes.
 Queries run on an immutable MemorySnapshot whose packed (N, D) float32 matrix makes equation (3)
 one matrix product followed by a segment max, instead of the reference's per-row Python loop.
 Entries keep float16 features (the stored, saved form); the packed float32 buffer is the query
@@ -238,30 +239,81 @@ class Memory:
         T = validate_rigid(T_world_cam, "memory insert T_world_cam")
         pose, key = self.locate(T)
         feats16 = feats.astype(np.float16)
-        if self.config.retain_unrefuted_m > 0:
+        cfg = self.config
+        forgotten: list[MemoryEntry] = []
+        if cfg.retain_unrefuted_m > 0 or cfg.forget_refuted_m > 0:
             if depth is None or K is None:
-                raise FalhError("memory insert: retain_unrefuted_m > 0 needs the frame's depth and K")
+                raise FalhError("memory insert: retain_unrefuted_m > 0 or forget_refuted_m > 0 needs the frame's depth and K")
+            depth, K = np.asarray(depth), np.asarray(K, dtype=float)
             with self._lock:
                 previous = self._entries.get(key)
-            if previous is not None:
-                feats16, pts = self._retain(previous, feats16, pts, T, np.asarray(depth), np.asarray(K, dtype=float))
+            frame_pts = pts  # this frame's own masks, before any retained ones join them
+            if previous is not None and cfg.retain_unrefuted_m > 0:
+                feats16, pts = self._retain(previous, feats16, pts, T, depth, K)
+            if cfg.forget_refuted_m > 0:
+                forgotten = self._forget(key, frame_pts, T, depth, K)
         entry = MemoryEntry(key, pose, _frozen(T), float(stamp), _frozen(feats16), _frozen(pts))
-        rows = entry.features.astype(np.float32)
         with self._lock:
-            old = self._slots.get(key)
-            if old is not None:
-                self._live -= old[1]
-            if self._used + len(rows) > len(self._buffer):
-                self._grow(self._used + len(rows))
-            self._buffer[self._used : self._used + len(rows)] = rows
-            self._slots[key] = (self._used, len(rows))
-            self._used += len(rows)
-            self._live += len(rows)
-            self._entries[key] = entry
+            for thinned in forgotten:
+                self._store(thinned)
+            self._store(entry)
             if self._used - self._live > max(GROWTH_ROWS, self._live // 8):
                 self._compact()
             self._version += 1
         return key
+
+    def _store(self, entry: MemoryEntry) -> None:
+        """Put an entry at its key, its rows appended to the query buffer (caller holds the lock)."""
+        rows = entry.features.astype(np.float32)
+        old = self._slots.get(entry.key)
+        if old is not None:
+            self._live -= old[1]
+        if self._used + len(rows) > len(self._buffer):
+            self._grow(self._used + len(rows))
+        self._buffer[self._used : self._used + len(rows)] = rows
+        self._slots[entry.key] = (self._used, len(rows))
+        self._used += len(rows)
+        self._live += len(rows)
+        self._entries[entry.key] = entry
+
+    def _forget(self, skip: CellKey, pts: np.ndarray, T_world_cam: np.ndarray, depth: np.ndarray,
+                K: np.ndarray) -> list[MemoryEntry]:
+        """Other cells' entries, less the features this frame refutes (memory.forget_refuted_m);
+        only the entries that lose some. The writer is the only thread that changes entries, so
+        reading them first and storing the thinned ones later is safe."""
+        cfg = self.config
+        with self._lock:
+            entries = [e for k, e in self._entries.items() if k != skip and len(e.points)]
+        if not entries:
+            return []
+        counts = np.array([len(e.points) for e in entries])
+        points = np.concatenate([e.points for e in entries]).astype(np.float64)
+        owner = np.repeat(np.arange(len(entries)), counts)
+        here = T_world_cam[:3, 3]
+        with np.errstate(invalid="ignore"):
+            rng_now = np.linalg.norm(points - here, axis=1)
+            near = np.flatnonzero(rng_now <= cfg.refute_range_m)  # NaN points (unjudgeable) drop out
+        if not len(near):
+            return []
+        stored_from = np.array([e.T_world_cam[:3, 3] for e in entries])[owner[near]]
+        judged = rng_now[near] <= np.linalg.norm(points[near] - stored_from, axis=1) + cfg.forget_range_slack_m
+        near = near[judged]
+        near = near[_shows(points[near], T_world_cam, depth, K, cfg.refute_range_m, cfg.occlusion_margin_m)]
+        fresh = pts[np.isfinite(pts).all(axis=1)].astype(np.float64)
+        if len(near) and len(fresh):
+            seen = (np.linalg.norm(points[near][:, None, :] - fresh[None, :, :], axis=2) <= cfg.forget_refuted_m).any(axis=1)
+            near = near[~seen]
+        if not len(near):
+            return []
+        drop = np.zeros(len(points), bool)
+        drop[near] = True
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        out = []
+        for i in np.unique(owner[near]):
+            e = entries[i]
+            keep = ~drop[starts[i] : starts[i + 1]]
+            out.append(MemoryEntry(e.key, e.pose, e.T_world_cam, e.stamp, _frozen(e.features[keep]), _frozen(e.points[keep])))
+        return out
 
     def _retain(self, previous: MemoryEntry, feats16: np.ndarray, pts: np.ndarray, T_world_cam: np.ndarray,
                 depth: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

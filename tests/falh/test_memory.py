@@ -248,3 +248,41 @@ def test_retained_features_survive_unless_a_view_of_their_place_has_no_mask_ther
     paper.insert(old, cam(0.1, 0.1), 1.0, np.stack([ahead, behind]), depth, K)
     paper.insert(unit(DIM, (2, 1))[None], cam(0.2, 0.1), 2.0, ahead[None], depth, K)
     assert len(paper.entry(key).features) == 1
+
+
+def test_forgetting_drops_other_cells_views_of_a_place_seen_empty_from_as_near():
+    cfg = MemoryConfig(cell_size_m=0.5, yaw_bins=8, forget_refuted_m=0.25, forget_range_slack_m=0.5)
+    ahead, behind = np.array([2.1, 0.1, 1.0]), np.array([-2.0, 0.1, 1.0])  # seen from (0.1, 0.1): 2 m ahead
+    depth, K = _view(2.0)
+    blank = np.zeros((0, DIM), np.float32), np.zeros((0, 3))
+
+    def stored() -> tuple[Memory, tuple]:
+        mem = Memory(cfg, DIM)
+        key = mem.insert(np.stack([unit(DIM, (0, 1)), unit(DIM, (1, 1))]), cam(0.1, 0.1), 1.0, np.stack([ahead, behind]), depth, K)
+        return mem, key
+
+    # From another cell, 2.24 m away (within 2 m + slack), its place in view and no mask near it: gone
+    # from the cell that saw it, whose other feature (behind that camera) stays.
+    mem, key = stored()
+    mem.insert(*blank[:1], cam(0.1, 1.1), 2.0, blank[1], depth, K)
+    assert len(mem.entry(key).features) == 1 and np.allclose(mem.entry(key).points[0], behind)
+    assert mem.snapshot().scores(unit(DIM, (0, 1)))[list(mem.snapshot().entries).index(mem.entry(key))] < 0.5
+    # The same view with a mask 10 cm from it: seen again, kept.
+    mem, key = stored()
+    mem.insert(unit(DIM, (2, 1))[None], cam(0.1, 1.1), 2.0, (ahead + [0.0, 0.1, 0.0])[None], depth, K)
+    assert len(mem.entry(key).features) == 2
+    # Hidden behind something 1 m in front of the camera: kept.
+    mem, key = stored()
+    mem.insert(*blank[:1], cam(0.1, 1.1), 2.0, blank[1], *_view(1.0))
+    assert len(mem.entry(key).features) == 2
+    # From 3.1 m, farther than the storing view plus the slack: too weak to refute, kept.
+    mem, key = stored()
+    mem.insert(*blank[:1], cam(-1.0, 0.1), 2.0, blank[1], *_view(3.1))
+    assert len(mem.entry(key).features) == 2
+    # Off (the default): other cells are never judged.
+    mem = Memory(CFG, DIM)
+    key = mem.insert(np.stack([unit(DIM, (0, 1)), unit(DIM, (1, 1))]), cam(0.1, 0.1), 1.0, np.stack([ahead, behind]), depth, K)
+    mem.insert(*blank[:1], cam(0.1, 1.1), 2.0, blank[1], depth, K)
+    assert len(mem.entry(key).features) == 2
+    with pytest.raises(FalhError, match="forget_refuted_m > 0 needs the frame's depth and K"):
+        Memory(cfg, DIM).insert(unit(DIM, (0, 1))[None], cam(0.1, 0.1), 1.0, ahead[None])
