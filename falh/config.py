@@ -155,9 +155,18 @@ class LocalizerConfig:
     # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps
     # the paper's top-K cells: in closed loop, object candidates have not yet beaten them.
     object_separation_m: float = 0.0
+    # > 0: once the robot has looked this many times at the object behind a candidate (its best
+    # mask's world point within look_radius_m of the points looked at), further cells showing that
+    # object stop being candidates. 0, the default, is the paper's top-K cells. Why: in failed
+    # queries the eight visits looked at only ~3.4 distinct objects, often one distractor from
+    # eight cells, while the target's new place went unseen.
+    max_looks_per_object: int = 0
+    look_radius_m: float = 0.5
 
     def __post_init__(self) -> None:
         _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
+        _check(self.max_looks_per_object >= 0, "localizer.max_looks_per_object", "must be >= 0 (0 = no limit)")
+        _check(math.isfinite(self.look_radius_m) and self.look_radius_m > 0, "localizer.look_radius_m", "must be > 0")
         _check(math.isfinite(self.object_separation_m) and self.object_separation_m >= 0,
                "localizer.object_separation_m", "must be >= 0")
         _check(math.isfinite(self.lambda_per_m) and self.lambda_per_m > 0, "localizer.lambda_per_m", "must be > 0")
@@ -249,6 +258,8 @@ PRESETS: dict[str, FalhConfig] = {
     "retain-forget": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25, forget_refuted_m=0.25)),
     # The paper's overwrite plus that cross-cell forgetting.
     "forget": FalhConfig(memory=MemoryConfig(forget_refuted_m=0.25)),
+    # At most two looks at each object (localizer.max_looks_per_object), then other candidates.
+    "two-looks": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=2)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

@@ -252,11 +252,13 @@ class CoarseLocalizer:
         return encode_query(query, self.image_encoder, self.text_encoder)
 
     def _ranked(self, snap: MemorySnapshot, query: QueryLike, visited: Iterable[CellKey],
-                checked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+                checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
         """Top-K cells by s_i; with object_separation_m > 0, at most one cell per object (the best
         view of it), and none whose object lies near a point already checked."""
         encoded = self.encode(query)
         k, sep = self.config.top_k, self.config.object_separation_m
+        if sep <= 0 and self.config.max_looks_per_object > 0 and len(looked_xyz):
+            return self._ranked_unless_looked_at(snap, encoded.vector, frozenset(visited), looked_xyz)
         if sep <= 0:
             best, scores = snap.top_k_indices(encoded.vector, k, frozenset(visited))
             points = snap.best_points(encoded.vector, best)  # only the K candidates' rows
@@ -281,17 +283,41 @@ class CoarseLocalizer:
                 break
         return out
 
+    def _ranked_unless_looked_at(self, snap: MemorySnapshot, vector: np.ndarray, skip: frozenset,
+                                 looked_xyz: Sequence[np.ndarray]) -> list[Candidate]:
+        """The paper's top-K cells, less those whose best mask lies on an object already looked at
+        max_looks_per_object times."""
+        cfg = self.config
+        looked = np.asarray(looked_xyz, dtype=float).reshape(-1, 3)
+        scores = snap.scores(vector)
+        order = sorted((i for i in np.flatnonzero(np.isfinite(scores)) if snap.entries[i].key not in skip),
+                       key=lambda i: (-scores[i], snap.entries[i].key))
+        out: list[Candidate] = []
+        for start in range(0, len(order), 4 * cfg.top_k):  # best points for a block of cells at a time
+            block = order[start : start + 4 * cfg.top_k]
+            points = snap.best_points(vector, block)
+            for i in block:
+                e, point = snap.entries[i], points[i]
+                if np.isfinite(point).all():
+                    if int((np.linalg.norm(looked - point, axis=1) <= cfg.look_radius_m).sum()) >= cfg.max_looks_per_object:
+                        continue
+                out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp, _known(point)))
+                if len(out) == cfg.top_k:
+                    return out
+        return out
+
     def candidates(self, query: QueryLike, visited: Iterable[CellKey] = (),
-                   checked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+                   checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
         """Top-K candidates by s_i, best first; [] when the memory is empty."""
-        return self._ranked(self.source.snapshot(), query, visited, checked_xyz)
+        return self._ranked(self.source.snapshot(), query, visited, checked_xyz, looked_xyz)
 
     def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = (),
-             checked_xyz: Sequence[np.ndarray] = ()) -> VisitPlan:
+             checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> VisitPlan:
         """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited
-        cells and objects near the world points in checked_xyz (already verified or rejected)."""
+        cells, objects near the world points in checked_xyz (already verified or rejected) and,
+        with max_looks_per_object, objects looked at that often (one entry of looked_xyz a look)."""
         snap = self.source.snapshot()
-        ranked = self._ranked(snap, query, visited, checked_xyz)
+        ranked = self._ranked(snap, query, visited, checked_xyz, looked_xyz)
         order, cost, method = solve_visit_order(
             robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
             self.config.lambda_per_m, self.distance, self.config.exact_max_k,

@@ -152,3 +152,23 @@ def test_views_of_one_object_collapse_into_one_candidate():
     assert len(paper_ranked) == 3 and paper_ranked[0].key == best_view and np.allclose(paper_ranked[0].object_xyz, mug)
     plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0), checked_xyz=[mug])
     assert [c.key for c in plan.candidates] == [other]
+
+
+def test_an_object_looked_at_max_looks_times_stops_being_a_candidate():
+    """Three cells see the red mug: after two looks at it (max_looks_per_object 2) only the other
+    object's cell is left, one look keeps every view, and the default ignores the looks."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    mug = np.array([3.0, 0.0, 0.8])
+    views = [mem.insert(red[None], _cam(1.0, 0.0), 1.0, points=mug[None]),
+             mem.insert(_mix(red, blue, 0.9), _cam(2.0, 1.0), 2.0, points=(mug + 0.2)[None]),
+             mem.insert(_mix(red, blue, 0.8), _cam(-1.0, 0.0), 3.0, points=(mug - 0.1)[None])]
+    other = mem.insert(_mix(red, blue, 0.5), _cam(0.0, 2.0), 4.0, points=np.array([[-2.0, 3.0, 0.5]]))
+    paper = _localizer(mem)
+    loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder, LocalizerConfig(top_k=3, max_looks_per_object=2))
+    assert [c.key for c in loc.candidates("red")] == views
+    assert [c.key for c in loc.candidates("red", visited=views[:1], looked_xyz=[mug])] == views[1:] + [other]
+    assert [c.key for c in loc.candidates("red", visited=views[:2], looked_xyz=[mug, mug + 0.1])] == [other]
+    plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0), visited=views[:2], looked_xyz=[mug, mug + 0.1])
+    assert [c.key for c in plan.candidates] == [other]
+    assert [c.key for c in paper.candidates("red", visited=views[:2], looked_xyz=[mug, mug])] == [views[2], other]
