@@ -254,10 +254,9 @@ PRESETS: dict[str, FalhConfig] = {
     # (docs/scenarios.md). So a preset for static scenes, not the default.
     "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
     # retain, and every frame also drops other cells' views of places it shows empty
-    # (memory.forget_refuted_m), so a moved object's kept views do not linger.
+    # (memory.forget_refuted_m): static 27/50, dynamic 25/50 (relocated 11/25). It forgets
+    # too eagerly (docs/scenarios.md); kept to reproduce those figures.
     "retain-forget": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25, forget_refuted_m=0.25)),
-    # The paper's overwrite plus that cross-cell forgetting.
-    "forget": FalhConfig(memory=MemoryConfig(forget_refuted_m=0.25)),
     # At most two looks at each object (localizer.max_looks_per_object), then other candidates.
     "two-looks": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=2)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
