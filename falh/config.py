@@ -155,12 +155,12 @@ class LocalizerConfig:
     # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps
     # the paper's top-K cells: in closed loop, object candidates have not yet beaten them.
     object_separation_m: float = 0.0
-    # > 0: once the robot has looked this many times at the object behind a candidate (its best
-    # mask's world point within look_radius_m of the points looked at), further cells showing that
-    # object stop being candidates. 0, the default, is the paper's top-K cells. Why: in failed
-    # queries the eight visits looked at only ~3.4 distinct objects, often one distractor from
-    # eight cells, while the target's new place went unseen.
-    max_looks_per_object: int = 0
+    # Once the robot has looked this many times at the object behind a candidate (its best mask's
+    # world point within look_radius_m of the points looked at), further cells showing that
+    # object stop being candidates; 0 is the paper's top-K cells (preset every-look). Why: in
+    # failed queries the eight visits looked at only ~3.4 distinct objects, often one distractor
+    # from eight cells, while the target's new place went unseen.
+    max_looks_per_object: int = 2
     look_radius_m: float = 0.5
 
     def __post_init__(self) -> None:
@@ -252,13 +252,16 @@ PRESETS: dict[str, FalhConfig] = {
     # static suite 30/50 against 23/50 for the paper's overwrite, but relocated targets 10/25
     # against 13/25 (a kept view of a moved object lingers), and 1.4-3.4x the memory
     # (docs/scenarios.md). So a preset for static scenes, not the default.
-    "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25)),
+    # Measured with the paper's top-K candidates, which it keeps.
+    "retain": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25), localizer=LocalizerConfig(max_looks_per_object=0)),
     # retain, and every frame also drops other cells' views of places it shows empty
     # (memory.forget_refuted_m): static 27/50, dynamic 25/50 (relocated 11/25). It forgets
     # too eagerly (docs/scenarios.md); kept to reproduce those figures.
-    "retain-forget": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25, forget_refuted_m=0.25)),
-    # At most two looks at each object (localizer.max_looks_per_object), then other candidates.
-    "two-looks": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=2)),
+    "retain-forget": FalhConfig(memory=MemoryConfig(retain_unrefuted_m=0.25, forget_refuted_m=0.25),
+                                localizer=LocalizerConfig(max_looks_per_object=0)),
+    # The paper's top-K cells however often their object was looked at (no
+    # localizer.max_looks_per_object).
+    "every-look": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=0)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

@@ -156,7 +156,7 @@ def test_views_of_one_object_collapse_into_one_candidate():
 
 def test_an_object_looked_at_max_looks_times_stops_being_a_candidate():
     """Three cells see the red mug: after two looks at it (max_looks_per_object 2) only the other
-    object's cell is left, one look keeps every view, and the default ignores the looks."""
+    object's cell is left, one look keeps every view, and 0 (the paper) ignores the looks."""
     mem = Memory(MemoryConfig(), 16)
     red, blue = _colour("red"), _colour("blue")
     mug = np.array([3.0, 0.0, 0.8])
@@ -171,4 +171,5 @@ def test_an_object_looked_at_max_looks_times_stops_being_a_candidate():
     assert [c.key for c in loc.candidates("red", visited=views[:2], looked_xyz=[mug, mug + 0.1])] == [other]
     plan = loc.plan("red", Pose2D(0.0, 0.0, 0.0), visited=views[:2], looked_xyz=[mug, mug + 0.1])
     assert [c.key for c in plan.candidates] == [other]
-    assert [c.key for c in paper.candidates("red", visited=views[:2], looked_xyz=[mug, mug])] == [views[2], other]
+    every = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder, LocalizerConfig(top_k=3, max_looks_per_object=0))
+    assert [c.key for c in every.candidates("red", visited=views[:2], looked_xyz=[mug, mug])] == [views[2], other]
