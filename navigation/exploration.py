@@ -182,6 +182,8 @@ class CameraCoverageConfig:
     view_search_radius_m: float = 1.5    # how far from the ideal viewpoint a free one may be
     max_attempts: int = 2                # visits to a patch before it counts as unseeable
     same_patch_m: float = 0.3            # targets closer than this are the same target
+    targets_per_patch: int = 1           # cells of a patch tried as the target when no pose sees the nearest
+    target_spacing_m: float = 1.0        # ...this far apart
 
 
 @dataclass
@@ -238,15 +240,18 @@ class CameraCoverageExplorer:
                     >= self.camera.same_patch_m
             if not usable.any():
                 continue
-            target = cells_xy[np.argmin(np.where(usable, d_robot, np.inf))]
-            # ideal viewpoint: view_distance short of the target, coming from the robot's side
-            away = pose.xy - target
-            norm = float(np.hypot(*away))
-            direction = away / norm if norm > 1e-6 else np.array([1.0, 0.0])
-            ideal = target + self.camera.view_distance_m * direction
-            view = candidate_goal(grid, Pose2D(float(ideal[0]), float(ideal[1]), math.atan2(-direction[1], -direction[0])),
-                                  robot_xy=pose.xy, look_at_xy=target, config=view_cfg)
-            if view.pose is None:
+            view, target = None, None
+            for target in self._patch_targets(cells_xy[usable], d_robot[usable]):
+                # ideal viewpoint: view_distance short of the target, coming from the robot's side
+                away = pose.xy - target
+                norm = float(np.hypot(*away))
+                direction = away / norm if norm > 1e-6 else np.array([1.0, 0.0])
+                ideal = target + self.camera.view_distance_m * direction
+                view = candidate_goal(grid, Pose2D(float(ideal[0]), float(ideal[1]), math.atan2(-direction[1], -direction[0])),
+                                      robot_xy=pose.xy, look_at_xy=target, config=view_cfg)
+                if view.pose is not None:
+                    break
+            if view is None or view.pose is None:
                 continue
             if any(np.hypot(*(f - view.pose.xy)) < self.config.failed_radius_m for f in self.failed):
                 continue
@@ -263,6 +268,19 @@ class CameraCoverageExplorer:
         self._target_cells = cells
         self._attempted.append(target)
         return goal
+
+    def _patch_targets(self, cells_xy: np.ndarray, d_robot: np.ndarray):
+        """A patch's cells to aim at, nearest the robot first: its nearest cell, then (with
+        targets_per_patch > 1) the nearest ones at least target_spacing_m from those tried, for a
+        patch whose nearest cell no free pose sees (behind a wall, when the patch is a whole flat)."""
+        tried: list[np.ndarray] = []
+        for i in np.argsort(d_robot, kind="stable"):
+            if len(tried) >= self.camera.targets_per_patch:
+                return
+            if any(np.hypot(*(cells_xy[i] - t)) < self.camera.target_spacing_m for t in tried):
+                continue
+            tried.append(cells_xy[i])
+            yield cells_xy[i]
 
     def _exhausted_targets(self) -> np.ndarray:
         """Targets looked at max_attempts times (within same_patch_m) that stayed unseen."""
@@ -309,7 +327,8 @@ class ExplorationSession:
     """
 
     def __init__(self, navigator, explorer=None, reselect_period_s: float = 1.0,
-                 max_consecutive_failures: int = 6, use_goal_yaw: bool = False, max_lookarounds: int = 2) -> None:
+                 max_consecutive_failures: int = 6, use_goal_yaw: bool = False, max_lookarounds: int = 2,
+                 seen_since: int | None = None) -> None:
         from navigation.navigator import NavCommand
 
         self._NavCommand = NavCommand
@@ -319,6 +338,9 @@ class ExplorationSession:
         self.max_consecutive_failures = max_consecutive_failures
         self.use_goal_yaw = use_goal_yaw    # turn to face the target at each goal (camera coverage)
         self.max_lookarounds = max_lookarounds
+        # Count only what the camera saw from depth frame `seen_since` on (OccupancyMap.depth_frames
+        # at the time): a second search of a mapped flat, for things that may have moved since.
+        self.seen_since = seen_since
         self.lookaround_w = 0.8             # rad/s
         self._lookarounds = 0
         self._look_until = -math.inf
@@ -329,13 +351,17 @@ class ExplorationSession:
         self._last_check = -math.inf
         self._failures_in_row = 0
 
+    def _seen(self) -> np.ndarray:
+        m = self.navigator.map
+        return m.camera_seen if self.seen_since is None else m.camera_seen_since(self.seen_since)
+
     def step(self, pose, t: float):
         nav = self.navigator
         pose = as_pose(pose, "pose")
         if self.status != "exploring":
             return self._NavCommand(0.0, 0.0, self.status, self.reason)
         if self._goal is not None and nav.status in ("reached", "unreachable", "stuck"):
-            spent = self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen)
+            spent = self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, self._seen())
             if nav.status == "reached" or spent:
                 self._failures_in_row = 0
                 if not spent:  # arrived and still unseen: do not offer the same goal again
@@ -355,14 +381,14 @@ class ExplorationSession:
             return self._NavCommand(0.0, 0.0, self.status, self.reason)
         if self._goal is not None and t - self._last_check >= self.reselect_period_s:
             self._last_check = t
-            if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, nav.map.camera_seen):
+            if self.explorer.goal_spent(nav.map.cost_grid(), self._goal.xy, self._seen()):
                 self.stats.early_switches += 1
                 self._goal = None
         if t < self._look_until:
             return self._NavCommand(0.0, self.lookaround_w, "exploring", "looking around")
         while self._goal is None:
             grid = nav.map.cost_grid()
-            goal = self.explorer.next_goal(grid, pose, nav.map.camera_seen)
+            goal = self.explorer.next_goal(grid, pose, self._seen())
             if goal is None:
                 if (self.explorer.look_around_before_done and self._lookarounds < self.max_lookarounds
                         and frontier_mask(grid).any()):

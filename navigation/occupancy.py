@@ -71,8 +71,10 @@ class OccupancyMap:
         n = int(math.ceil(2 * half / res))
         self.lidar = np.zeros((n, n), dtype=np.float32)
         self.low = np.zeros((n, n), dtype=np.float32)
-        # cells the depth camera has seen (floor or obstacle): what the memory has pictures of
-        self.camera_seen = np.zeros((n, n), dtype=bool)
+        # per cell, the number of the last depth frame that saw it (floor or obstacle), -1 never:
+        # what the memory has pictures of, and how recent they are (camera_seen_since)
+        self.camera_seen_frame = np.full((n, n), -1, dtype=np.int32)
+        self.depth_frames = 0  # depth frames integrated so far
         self.version = 0
         self._cached: CostGrid | None = None
         self._cached_version = -1
@@ -114,7 +116,7 @@ class OccupancyMap:
         pad = ((pad_bottom, pad_top), (pad_left, pad_right))
         self.lidar = np.pad(self.lidar, pad)
         self.low = np.pad(self.low, pad)
-        self.camera_seen = np.pad(self.camera_seen, pad)
+        self.camera_seen_frame = np.pad(self.camera_seen_frame, pad, constant_values=-1)
         self.origin_xy = (x0 - pad_left * res, y0 - pad_bottom * res)
         self.version += 1
 
@@ -200,7 +202,18 @@ class OccupancyMap:
         hit = np.flatnonzero((n_obs >= cfg.low_obstacle_min_points) & (n_obs >= n_floor))
         seen_floor = np.flatnonzero(n_floor > n_obs)
         self._apply(self.low, seen_floor, hit)
-        self.camera_seen.reshape(-1)[np.flatnonzero(n_obs + n_floor)] = True
+        self.camera_seen_frame.reshape(-1)[np.flatnonzero(n_obs + n_floor)] = self.depth_frames
+        self.depth_frames += 1
+
+    @property
+    def camera_seen(self) -> np.ndarray:
+        """Cells the depth camera has ever seen."""
+        return self.camera_seen_frame >= 0
+
+    def camera_seen_since(self, frame: int) -> np.ndarray:
+        """Cells seen by depth frame `frame` (a past `depth_frames` value) or later: a search for
+        something that may have moved since then treats every other cell as unseen."""
+        return self.camera_seen_frame >= frame
 
     def _flat(self, xy: np.ndarray) -> np.ndarray:
         iy, ix = self._cells(np.asarray(xy, dtype=float).reshape(-1, 2))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from navigation.errors import NavigationError
-from navigation.exploration import (CameraCoverageExplorer, ExplorationSession, FrontierExplorer, WaypointExplorer,
+from navigation.exploration import (CameraCoverageConfig, CameraCoverageExplorer, ExplorationSession, FrontierExplorer, WaypointExplorer,
                                     find_frontiers, frontier_mask)
 from navigation.grid import FREE, free_components
 from navigation.navigator import Navigator, NavigatorConfig
@@ -59,6 +59,7 @@ def explore(world: World, explorer, camera: bool, max_t: float = 400.0):
     grid = nav.map.cost_grid()
     iy, ix = np.nonzero(reachable)
     cells = grid.world_to_cell(truth.cell_to_world(iy, ix))
+    explore.last = (nav, robot)  # for tests that go on from where the exploration ended
     return session, grid.state[cells] == FREE, nav.map.camera_seen[cells], collisions
 
 
@@ -76,6 +77,19 @@ def test_camera_coverage_explorer_shows_the_camera_every_free_patch():
     assert session.status == "done", session.reason
     assert seen_free.mean() >= 0.95 and camera_seen.mean() >= 0.75   # LiDAR frontiers alone: ~0.25
     assert collisions == 0
+    # A second search of the mapped flat: nothing is left unseen, unless only the camera's later
+    # frames count (seen_since), and then the explorer has camera patches to offer again.
+    nav, robot = explore.last
+    again = ExplorationSession(nav, CameraCoverageExplorer(look_around_before_done=False),
+                               use_goal_yaw=True)
+    again.step(robot.pose, 1000.0)
+    assert again.status == "done"
+    # (the whole flat is one patch now, and its nearest cell lies behind a wall: more targets)
+    fresh = ExplorationSession(nav, CameraCoverageExplorer(camera=CameraCoverageConfig(targets_per_patch=8),
+                                                           look_around_before_done=False),
+                               use_goal_yaw=True, seen_since=nav.map.depth_frames)
+    cmd = fresh.step(robot.pose, 1000.0)
+    assert fresh.status == "exploring" and fresh._goal is not None, cmd
 
 
 def test_waypoint_mode_returns_scripted_goals_in_order():

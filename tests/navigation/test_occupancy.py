@@ -85,3 +85,19 @@ def test_bad_inputs_are_refused_with_the_field_named():
         DepthPoints(np.zeros((3, 2)), camera_xyz=(0, 0, 1))
     with pytest.raises(NavigationError, match="max_size_m"):
         OccupancyMap(OccupancyConfig(max_size_m=20.0)).integrate_scan(scan, (500.0, 0.0, 0.0))
+
+
+def test_camera_seen_since_counts_only_later_depth_frames_and_survives_growth():
+    omap = OccupancyMap(OccupancyConfig(initial_half_size_m=1.0), center_xy=(0.0, 0.0))
+    first = DepthPoints(np.array([[0.5, 0.0, 0.0]]), camera_xyz=(0.0, 0.0, 0.8))
+    omap.integrate_depth(first)
+    mark = omap.depth_frames
+    # the second frame lies outside the map: the arrays grow, and the first frame's cell keeps its frame number
+    second = DepthPoints(np.array([[3.0, 0.0, 0.0]]), camera_xyz=(2.0, 0.0, 0.8))
+    omap.integrate_depth(second)
+    old_cell = omap.cost_grid().world_to_cell(np.array([0.5, 0.0]))
+    new_cell = omap.cost_grid().world_to_cell(np.array([3.0, 0.0]))
+    assert omap.camera_seen[old_cell] and omap.camera_seen[new_cell]
+    since = omap.camera_seen_since(mark)
+    assert not since[old_cell] and since[new_cell]
+    assert omap.camera_seen.sum() == 2 and since.sum() == 1
