@@ -22,13 +22,13 @@ from falh.config import preset as falh_preset
 from falh.fine_search import FineResult, FineSearch
 from falh.frames import RGBDFrame
 from falh.geometry import Pose2D as FalhPose2D
-from falh.localize import CoarseLocalizer, Query
+from falh.localize import Candidate, CoarseLocalizer, Query
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
 from navigation.candidate_goal import CandidateGoalConfig, candidate_goal, nearest_reachable_pose
 from navigation.errors import NavigationError
-from navigation.exploration import EXPLORERS, ExplorationSession
+from navigation.exploration import EXPLORERS, CameraCoverageConfig, CameraCoverageExplorer, ExplorationSession
 from navigation.types import Pose2D
 from robot_sim.errors import SimError
 from robot_sim.robot.rig import Rig, rig_preset
@@ -69,6 +69,15 @@ class RunnerConfig:
     approach_attempts: tuple[tuple[float, float], ...] = ((0.45, 0.7), (0.75, 0.7), (1.0, 0.7), (0.45, 1.4))
     log_period_s: float = 0.5  # Rerun stream rate (sim time)
     max_candidates_visited: int = 8
+    # When the memory's candidates give no confident match, explore again for up to this many
+    # more checks: the places not seen during the query first (a moved object's new place is
+    # where the memory's views are old), checking any cell that a fresh view scores above every
+    # possible goal so far. 0 = off (the paper: the best of the candidates, or nothing).
+    search_unseen_checks: int = 0
+    search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
+    # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
+    # try up to 8 of its cells, 1 m apart, for one that a free pose sees.
+    search_unseen_camera: CameraCoverageConfig = field(default_factory=lambda: CameraCoverageConfig(targets_per_patch=8))
     # Sim seconds kept back from the query's limit to approach and re-check the possible goals.
     final_approach_reserve_s: float = 45.0
     same_goal_m: float = 0.5  # a close-up mask this near the chosen goal is the same object
@@ -285,6 +294,7 @@ class EpisodeRunner:
         session.on_true_pose = measures.update
         self._during = self.scenario.events_at("during_query", index)
         self._query_t0 = t0
+        self._query_depth_frame = session.nav.map.depth_frames
         query = Query(text=spec.text) if spec.text is not None else Query(
             image=render_reference(spec.image.category, spec.image.variant, spec.image.seed))
         encoded = self.localizer.encode(query)
@@ -325,33 +335,21 @@ class EpisodeRunner:
                     if found is not None:
                         (verified if confirmed else unconfirmed).append((found, visit, cand.score))
                     continue
-            goal = self._reachable_view(cand, pose)
-            if goal is None:
-                visit["status"] = reason = "no reachable pose sees the candidate"
-                continue
-            status, why = session.drive_to(goal, search_end)
-            if status != "reached":
-                visit["status"] = reason = f"navigation {status} ({why})"
-                if status == "timeout":
-                    break
-                continue
-            found = self._look_around(encoded, deadline)
-            visit["status"] = "looked"
-            if cand.object_xyz is not None:
-                looked.append(cand.object_xyz)
-            visit["fine_score"] = None if found is None or not math.isfinite(found.score) else round(found.score, 4)
-            if found is None or not found.accepted:
-                continue
-            visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
-            checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
-            possible.append((found, visit))
-            if found.confident:
+            if self._check_view(cand, pose, encoded, visit, search_end, deadline, looked, checked, possible) == "timeout":
+                reason = visit["status"]
                 break
+            if possible and possible[-1][1] is visit and possible[-1][0].confident:
+                break
+            if visit["status"] != "looked":
+                reason = visit["status"]
         else:
             if len(visits) >= self.config.max_candidates_visited:
                 reason = f"checked {len(visits)} candidates"
             else:
                 reason = "time limit"
+        if (self.config.search_unseen_checks > 0 and not verified and not unconfirmed
+                and not any(found.confident for found, _ in possible) and session.sim_time < search_end):
+            reason = self._search_unseen(encoded, search_end, deadline, visited, checked, looked, visits, possible, reason)
         objects = verified or unconfirmed
         if objects:  # the memory ranks the objects: its many views beat one close-up's score
             final = self._choose_goal([(found, visit) for found, visit, _ in objects], encoded, deadline,
@@ -400,6 +398,93 @@ class EpisodeRunner:
             for key in ("success", "spl", "candidates_visited", "time_s"):
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
+
+    def _check_view(self, cand, pose: Pose2D, encoded, visit: dict, search_end: float, deadline: float,
+                    looked: list, checked: list, possible: list) -> str:
+        """The paper's check of one candidate cell: drive to a reachable pose that sees it, look
+        around, keep a view above tau as a possible goal. Returns "timeout" when the drive ran out
+        of time, else "done"; visit["status"] says what happened."""
+        goal = self._reachable_view(cand, pose)
+        if goal is None:
+            visit["status"] = "no reachable pose sees the candidate"
+            return "done"
+        status, why = self.session.drive_to(goal, search_end)
+        if status != "reached":
+            visit["status"] = f"navigation {status} ({why})"
+            return "timeout" if status == "timeout" else "done"
+        found = self._look_around(encoded, deadline)
+        visit["status"] = "looked"
+        if cand.object_xyz is not None:
+            looked.append(cand.object_xyz)
+        visit["fine_score"] = None if found is None or not math.isfinite(found.score) else round(found.score, 4)
+        if found is not None and found.accepted:
+            visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
+            checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
+            possible.append((found, visit))
+        return "done"
+
+    def _search_unseen(self, encoded, search_end: float, deadline: float, visited: set, checked: list,
+                       looked: list, visits: list, possible: list, reason: str) -> str:
+        """The memory's candidates gave no confident match: the target may have moved (or never
+        been stored) where the memory's views are old. Explore again, counting as seen only what
+        the camera saw during this query, and whenever a view taken in this search scores above
+        every possible goal so far, check that cell as a candidate. Stops at a confident match,
+        after search_unseen_checks checks, or at search_end. Returns the query's reason."""
+        session, cfg = self.session, self.config
+        t_start = session.sim_time
+        tau = self.fine.config.tau if encoded.query.is_text else self.fine.config.tau_image
+        explorer = CameraCoverageExplorer(camera=cfg.search_unseen_camera, look_around_before_done=False)
+        exploration = ExplorationSession(session.nav, explorer, use_goal_yaw=True, seen_since=self._query_depth_frame)
+        checks, next_check = 0, t_start + cfg.search_unseen_period_s
+        self._event_text(f"no confident match ({reason}): searching the places not seen during this query")
+        while session.sim_time < search_end:
+            cmd = exploration.step(session.sense(), session.sim_time)
+            if exploration.status != "exploring":
+                return f"{reason}; searched again for {session.sim_time - t_start:.0f} s ({exploration.reason})"
+            session.tick(cmd.v, cmd.w)
+            if session.sim_time < next_check:
+                continue
+            next_check = session.sim_time + cfg.search_unseen_period_s
+            self.thread.flush()
+            bar = max([tau, *(found.score for found, _ in possible)])
+            pose = session.sense()
+            cand = self._fresh_candidate(encoded, t_start, bar, visited, looked)
+            if cand is None:
+                continue
+            session.stop()
+            visited.add(cand.key)
+            visit = {"cell": [int(k) for k in cand.key[:2]], "coarse_score": round(float(cand.score), 4), "search": "unseen"}
+            if cand.object_xyz is not None:
+                visit["memory_xyz"] = [round(float(v), 3) for v in cand.object_xyz]
+            visits.append(visit)
+            checks += 1
+            if self._check_view(cand, pose, encoded, visit, search_end, deadline, looked, checked, possible) == "timeout":
+                break
+            if possible and possible[-1][1] is visit and possible[-1][0].confident:
+                return f"confident match while searching again ({checks} checks)"
+            if checks >= cfg.search_unseen_checks:
+                return f"{reason}; searched again: {checks} checks"
+        return f"{reason}; searched again until the time limit ({checks} checks)"
+
+    def _fresh_candidate(self, encoded, since: float, bar: float, visited: set, looked: list) -> Candidate | None:
+        """The best cell stored at or after `since` that scores above `bar`, unvisited, whose best
+        mask is not on an object already looked at."""
+        snap = self.thread.snapshot()
+        scores = snap.scores(encoded.vector)
+        fresh = [i for i in np.flatnonzero(scores > bar)
+                 if snap.entries[i].stamp >= since and snap.entries[i].key not in visited]
+        if not fresh:
+            return None
+        fresh.sort(key=lambda i: (-scores[i], snap.entries[i].key))
+        points = snap.best_points(encoded.vector, fresh)
+        radius = self.localizer.config.look_radius_m
+        for i in fresh:
+            e, point = snap.entries[i], points[i]
+            known = bool(np.isfinite(point).all())
+            if known and any(np.linalg.norm(point - p) <= radius for p in looked):
+                continue
+            return Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), 0, e.stamp, point.copy() if known else None)
+        return None
 
     def _goal_rank(self, possible: list, encoded) -> list[float] | None:
         """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""

@@ -185,3 +185,19 @@ def test_falh_preset_override_replaces_each_scenarios_own(tmp_path, monkeypatch)
     ev._run_one(str(path), ev.RunnerConfig(), None, falh_preset="retain")
     ev._run_one(str(path), ev.RunnerConfig(), None)
     assert seen == ["retain", "test-doubles"]
+
+
+def test_no_confident_match_searches_the_places_unseen_during_the_query():
+    """Nothing green was seen on the exploration's two waypoints (the lemon and the spray bottle
+    stand in the kitchen): the memory's candidates score nothing, so the robot explores again,
+    beyond the first map, and checks the first fresh view that scores above every possible goal."""
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
+    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4)
+    (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
+    first, searched = rec["visits"][:2], rec["visits"][2:]
+    assert all("search" not in v and v["fine_score"] == pytest.approx(0.0, abs=0.01) for v in first), rec["visits"]
+    assert searched and all(v["search"] == "unseen" for v in searched), rec["reason"]
+    assert searched[0]["coarse_score"] > 0.15 and searched[0]["status"] == "looked"  # above tau, the bar with no possible goal
+    assert rec["goal_error_m"] is not None, rec["reason"]
