@@ -139,6 +139,9 @@ class MemoryConfig:
             _check(math.isfinite(getattr(self, name)) and getattr(self, name) > 0, f"memory.{name}", "must be > 0")
 
 
+VISIT_ORDERS = ("path", "greedy")
+
+
 @dataclass(frozen=True)
 class LocalizerConfig:
     # Top-5 candidates (the reference): retrieval Top-3 is 0.625 in the paper, so 5 covers most
@@ -150,11 +153,22 @@ class LocalizerConfig:
     lambda_per_m: float = 0.05
     # K <= 8: exact Held-Karp (2^8 * 8^2 steps, well under a millisecond); beyond, heuristic.
     exact_max_k: int = 8
+    # "path": the ordering minimising J over complete orderings (where every score is counted
+    # once, so it is the shortest open path through the K candidates). "greedy": equation (4)
+    # one step at a time, the next stop minimising lambda*Dist - s, so a much better match is
+    # visited first unless it is far away; the runner re-plans after every candidate, so only
+    # the first stop of either plan is ever driven to.
+    visit_order: str = "path"
     # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
     # of one object and collapse into that candidate, so the K candidates are K objects (in the
     # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps
     # the paper's top-K cells: in closed loop, object candidates have not yet beaten them.
     object_separation_m: float = 0.0
+    # With object candidates: an object's score is the mean of its best score in each of its
+    # object_views best stored views (1 = equation (3)'s max, one view). On the static suite's
+    # post-exploration memories the best object was the target for 32/50 queries by the max and
+    # 35/50 by the mean of two views: one odd view of a distractor outranks it less often.
+    object_views: int = 1
     # Once the robot has looked this many times at the object behind a candidate (its best mask's
     # world point within look_radius_m of the points looked at), further cells showing that
     # object stop being candidates; 0 is the paper's top-K cells (preset every-look). Why: in
@@ -165,6 +179,8 @@ class LocalizerConfig:
 
     def __post_init__(self) -> None:
         _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
+        _check(self.object_views >= 1, "localizer.object_views", "must be >= 1")
+        _check(self.visit_order in VISIT_ORDERS, "localizer.visit_order", f"must be one of {', '.join(VISIT_ORDERS)}")
         _check(self.max_looks_per_object >= 0, "localizer.max_looks_per_object", "must be >= 0 (0 = no limit)")
         _check(math.isfinite(self.look_radius_m) and self.look_radius_m > 0, "localizer.look_radius_m", "must be > 0")
         _check(math.isfinite(self.object_separation_m) and self.object_separation_m >= 0,

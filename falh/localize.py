@@ -12,6 +12,7 @@ is given.
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
@@ -219,14 +220,18 @@ def heuristic_order(C0: np.ndarray, C: np.ndarray) -> list[int]:
 
 
 def solve_visit_order(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[float], lam: float,
-                      distance: Distance = euclidean, exact_max_k: int = 8) -> tuple[list[int], float, str]:
-    """(order, J, method): exact for K <= exact_max_k, greedy + local search beyond."""
+                      distance: Distance = euclidean, exact_max_k: int = 8,
+                      visit_order: str = "path") -> tuple[list[int], float, str]:
+    """(order, J, method): exact for K <= exact_max_k, greedy + local search beyond; with
+    visit_order "greedy", plain greedy steps of equation (4)."""
     if len(poses) != len(scores):
         raise FalhError(f"visit order: {len(poses)} poses but {len(scores)} scores")
     if not poses:
         return [], 0.0, "empty"
     C0, C = step_costs(start, poses, scores, lam, distance)
-    if len(poses) <= exact_max_k:
+    if visit_order == "greedy":
+        order, method = greedy_order(C0, C), "greedy"
+    elif len(poses) <= exact_max_k:
         order, method = held_karp(C0, C), "exact"
     else:
         order, method = heuristic_order(C0, C), "heuristic"
@@ -279,9 +284,26 @@ class CoarseLocalizer:
             if known:
                 taken.append(point)
             out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp, _known(point)))
-            if len(out) == k:
+            if len(out) == (k if self.config.object_views == 1 else 2 * k):
                 break
+        if self.config.object_views > 1:
+            out = self._rescored_by_views(snap, encoded.vector, out)[:k]
         return out
+
+    def _rescored_by_views(self, snap: MemorySnapshot, vector: np.ndarray, objects: list[Candidate]) -> list[Candidate]:
+        """Object candidates scored by the mean of their object_views best views (each view's
+        best mask within object_separation_m of the object's point), best first."""
+        m, radius = self.config.object_views, self.config.object_separation_m
+        rescored = []
+        for c in objects:
+            if c.object_xyz is None:
+                rescored.append(c)
+                continue
+            views = snap.views_near(vector, c.object_xyz, radius)
+            views = np.sort(views[np.isfinite(views)])[::-1][:m]
+            rescored.append(dataclasses.replace(c, score=float(views.mean()) if len(views) else c.score))
+        rescored.sort(key=lambda c: (-c.score, c.key))
+        return [dataclasses.replace(c, rank=r) for r, c in enumerate(rescored)]
 
     def _ranked_unless_looked_at(self, snap: MemorySnapshot, vector: np.ndarray, skip: frozenset,
                                  looked_xyz: Sequence[np.ndarray]) -> list[Candidate]:
@@ -320,7 +342,7 @@ class CoarseLocalizer:
         ranked = self._ranked(snap, query, visited, checked_xyz, looked_xyz)
         order, cost, method = solve_visit_order(
             robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
-            self.config.lambda_per_m, self.distance, self.config.exact_max_k,
+            self.config.lambda_per_m, self.distance, self.config.exact_max_k, self.config.visit_order,
         )
         return VisitPlan(tuple(ranked[i] for i in order), cost, method, snap.version)
 

@@ -173,3 +173,41 @@ def test_an_object_looked_at_max_looks_times_stops_being_a_candidate():
     assert [c.key for c in plan.candidates] == [other]
     every = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder, LocalizerConfig(top_k=3, max_looks_per_object=0))
     assert [c.key for c in every.candidates("red", visited=views[:2], looked_xyz=[mug, mug])] == [views[2], other]
+
+
+def test_object_views_rank_an_object_by_the_mean_of_its_best_views():
+    """One odd view makes the lamp the best single match, but the mug is matched well in two
+    views: by the max (object_views 1) the lamp comes first, by the mean of two views the mug."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    mug, lamp = np.array([3.0, 0.0, 0.8]), np.array([-2.0, 3.0, 0.5])
+    mug_views = [mem.insert(_mix(red, blue, 0.9), _cam(1.0, 0.0), 1.0, points=mug[None]),
+                 mem.insert(_mix(red, blue, 0.85), _cam(2.0, 1.0), 2.0, points=(mug + 0.1)[None])]
+    lamp_view = mem.insert(_mix(red, blue, 0.95), _cam(0.0, 2.0), 3.0, points=lamp[None])
+    mem.insert(_mix(red, blue, 0.2), _cam(-1.0, 2.0), 4.0, points=(lamp + 0.1)[None])
+    paper = _localizer(mem)
+    by_max = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder, LocalizerConfig(top_k=2, object_separation_m=0.4))
+    assert [c.key for c in by_max.candidates("red")] == [lamp_view, mug_views[0]]
+    by_two = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
+                             LocalizerConfig(top_k=2, object_separation_m=0.4, object_views=2))
+    ranked = by_two.candidates("red")
+    assert [c.key for c in ranked] == [mug_views[0], lamp_view] and [c.rank for c in ranked] == [0, 1]
+    scores = {c.key: c.score for c in ranked}
+    two_mug = [float(f @ red) for f in (_mix(red, blue, 0.9)[0], _mix(red, blue, 0.85)[0])]
+    assert scores[mug_views[0]] == pytest.approx(np.mean(two_mug), abs=1e-3)
+    with pytest.raises(FalhError, match="object_views"):
+        LocalizerConfig(object_views=0)
+
+
+def test_greedy_visit_order_goes_first_to_a_much_better_match_a_little_farther_away():
+    """The shortest path visits the near weak match first; equation (4)'s greedy step (lambda
+    0.05 per m) goes first to the strong match 2 m farther, as a score gap of 0.3 is worth it."""
+    start = Pose2D(0.0, 0.0, 0.0)
+    poses = [Pose2D(1.0, 0.0, 0.0), Pose2D(-3.0, 0.0, 0.0)]
+    scores = [0.2, 0.5]
+    assert solve_visit_order(start, poses, scores, 0.05)[0] == [0, 1]
+    order, cost, method = solve_visit_order(start, poses, scores, 0.05, visit_order="greedy")
+    assert (order, method) == ([1, 0], "greedy")
+    assert cost == pytest.approx(0.05 * 3 - 0.5 + 0.05 * 4 - 0.2)
+    with pytest.raises(FalhError, match="visit_order"):
+        LocalizerConfig(visit_order="best")
