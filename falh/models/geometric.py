@@ -48,6 +48,7 @@ AZIMUTH_BINS = 36
 MAX_OBJECT_FRACTION = 0.2
 MIN_CONTRAST = 2.0  # an image with less std than this is a dead/black frame: no evidence at all
 COLOUR_CLUSTERS = 8
+COLOUR_DENOISE_PX = 0
 RAISED_PLANE_M = 0.15
 BORDER_PX = 2
 # Islands filling less than this share of their box are furniture frames joined to the objects
@@ -80,6 +81,8 @@ SPECK_ENCLOSED = 0.6
 SPECK_MIN_M = 0.015
 SPECK_NOISE_K = 0.006
 SPECK_COLOUR_DE = 10.0
+SPECK_UNFOUND_PLANES = False
+SPECK_UNFOUND_TOLERANCE = 1.0
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
 
 
@@ -292,8 +295,11 @@ def _plane_specks(labels: np.ndarray, stats: np.ndarray, plane: np.ndarray, rais
         island = labels[y0:y1, x0:x1] == label
         ring = cv2.dilate(island.astype(np.uint8), kernel).astype(bool) & ~island
         ring_plane = ring & plane[y0:y1, x0:x1]
-        if ring_plane.sum() < max(8, SPECK_ENCLOSED * ring.sum()):
-            continue
+        on_found_plane = ring_plane.sum() >= max(8, SPECK_ENCLOSED * ring.sum())
+        if not on_found_plane:
+            if not SPECK_UNFOUND_PLANES:
+                continue
+            ring_plane = ring  # the plane test may have missed a noisy wall: the ring must then be flat by itself
         window = world[y0:y1, x0:x1]
         around, inside = window[ring_plane].astype(np.float64), window[island].astype(np.float64)
         around, inside = around[np.isfinite(around).all(1)], inside[np.isfinite(inside).all(1)]
@@ -302,7 +308,10 @@ def _plane_specks(labels: np.ndarray, stats: np.ndarray, plane: np.ndarray, rais
         centre = around.mean(0)
         normal = np.linalg.svd(around - centre, full_matrices=False)[2][-1]  # the ring's least-squares plane
         z = float(np.nanmedian(depth[y0:y1, x0:x1][island]))
-        if np.percentile(np.abs((inside - centre) @ normal), 90) >= max(SPECK_MIN_M, SPECK_NOISE_K * z * z):
+        tolerance = max(SPECK_MIN_M, SPECK_NOISE_K * z * z) * (1.0 if on_found_plane else SPECK_UNFOUND_TOLERANCE)
+        if not on_found_plane and np.percentile(np.abs((around - centre) @ normal), 90) >= tolerance:
+            continue  # the ring itself is not one plane: the island stands among several surfaces
+        if np.percentile(np.abs((inside - centre) @ normal), 90) >= tolerance:
             continue  # stands out of the plane: an object
         lab = cv2.cvtColor(np.ascontiguousarray(rgb[y0:y1, x0:x1]), cv2.COLOR_RGB2LAB).astype(np.float32)
         if np.linalg.norm(np.median(lab[island], 0) - np.median(lab[ring_plane], 0)) > SPECK_COLOUR_DE:
@@ -481,6 +490,8 @@ class ColourGeometricSegmenter:
 
     def _colour_labels(self, rgb: np.ndarray, where: np.ndarray) -> np.ndarray:
         rows, cols = np.nonzero(where)
+        if COLOUR_DENOISE_PX:
+            rgb = cv2.medianBlur(np.ascontiguousarray(rgb), COLOUR_DENOISE_PX)
         lab = cv2.cvtColor(np.ascontiguousarray(rgb[rows, cols][None]), cv2.COLOR_RGB2LAB)[0].astype(np.float32)
         sample = lab[:: max(1, len(lab) // 4000)]
         k = min(COLOUR_CLUSTERS, len(sample))
