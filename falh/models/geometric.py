@@ -48,6 +48,10 @@ AZIMUTH_BINS = 36
 MAX_OBJECT_FRACTION = 0.2
 MIN_CONTRAST = 2.0  # an image with less std than this is a dead/black frame: no evidence at all
 COLOUR_CLUSTERS = 8
+# Median filter (px, 0 = off) on the RGB before k-means: D435i RGB noise splits a uniform wall
+# between two colour clusters into speckle masks. Off until a closed-loop run shows a gain
+# (bench seeds 4-7 with sensor noise, with SPECK_UNFOUND_PLANES: top-1 0.763 -> 0.778, top-3
+# 0.800 -> 0.830; docs/models.md, "Speckle masks on noisy walls").
 COLOUR_DENOISE_PX = 0
 RAISED_PLANE_M = 0.15
 BORDER_PX = 2
@@ -81,6 +85,8 @@ SPECK_ENCLOSED = 0.6
 SPECK_MIN_M = 0.015
 SPECK_NOISE_K = 0.006
 SPECK_COLOUR_DE = 10.0
+# Specks whose ring was not found on a plane (the plane test misses noisy walls) count when the
+# ring is flat by itself within SPECK_UNFOUND_TOLERANCE x the speck tolerance. Off, as above.
 SPECK_UNFOUND_PLANES = False
 SPECK_UNFOUND_TOLERANCE = 1.0
 MIN_SIDE_PX = 3  # slivers thinner than this are plane borders, not objects  # horizontal planes above this are furniture tops (below: the floor)
