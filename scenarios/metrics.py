@@ -38,6 +38,7 @@ class QueryOutcome:
 
     goal_xyz: tuple[float, float, float] | None = None
     final_xy: tuple[float, float] | None = None
+    final_est_xy: tuple[float, float] | None = None  # where the robot believes it stopped (odometry)
     stopped: bool = False
     time_s: float = 0.0
     candidates_visited: int = 0
@@ -153,6 +154,18 @@ class PerceptionFPS(_FromOutcome):
     name, attribute = "perception_fps", "perception_fps"
 
 
+class PoseError(Measure):
+    """How far the robot's pose estimate is from the truth when the query ends: a lost LiDAR
+    odometry corrupts the map, and every later query of the episode then plans on it."""
+    name = "pose_error_m"
+
+    def finish(self, outcome, done):
+        if outcome.final_xy is None or outcome.final_est_xy is None:
+            self.value = None
+            return
+        self.value = float(np.hypot(outcome.final_est_xy[0] - outcome.final_xy[0], outcome.final_est_xy[1] - outcome.final_xy[1]))
+
+
 class MemoryMB(Measure):
     name = "memory_mb"
 
@@ -167,7 +180,7 @@ class MeasureSet:
     @classmethod
     def default(cls, goal_tolerance_m: float = 0.5, robot_tolerance_m: float = 1.5) -> "MeasureSet":
         return cls([SPL(), Success(goal_tolerance_m, robot_tolerance_m), PathLength(), ShortestPath(), GoalError(),
-                    RobotToTarget(), TimeToGoal(), CandidatesVisited(), MemoryMB(), PerceptionFPS()])
+                    RobotToTarget(), TimeToGoal(), CandidatesVisited(), MemoryMB(), PerceptionFPS(), PoseError()])
 
     def __post_init__(self) -> None:
         self.measures = self._ordered(self.measures)
@@ -242,6 +255,7 @@ def summarise(records: list[dict]) -> dict:
     """Success rate, SPL and goal error over query records; also split static / relocated."""
     def block(rs: list[dict]) -> dict:
         errors = [r["goal_error_m"] for r in rs if r.get("goal_error_m") is not None]
+        pose_errors = [r["pose_error_m"] for r in rs if r.get("pose_error_m") is not None]
         return {
             "queries": len(rs),
             "success_rate": round(float(np.mean([r["success"] for r in rs])), 4) if rs else None,
@@ -249,6 +263,7 @@ def summarise(records: list[dict]) -> dict:
             "mean_goal_error_m": round(float(np.mean(errors)), 4) if errors else None,
             "mean_candidates_visited": round(float(np.mean([r["candidates_visited"] for r in rs])), 3) if rs else None,
             "mean_time_s": round(float(np.mean([r["time_s"] for r in rs])), 2) if rs else None,
+            "max_pose_error_m": round(float(max(pose_errors)), 4) if pose_errors else None,
         }
 
     out = block(records)

@@ -372,6 +372,8 @@ class EpisodeRunner:
         session.on_true_pose = None
         final_true = session.rig.true_pose()[:2, 3]
         outcome.final_xy = (float(final_true[0]), float(final_true[1]))
+        final_est = session.pose()
+        outcome.final_est_xy = (float(final_est.x), float(final_est.y))
         outcome.stopped = True
         outcome.time_s = session.sim_time - t0
         outcome.candidates_visited = len(visits)

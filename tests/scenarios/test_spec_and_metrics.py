@@ -87,7 +87,18 @@ def test_measures_success_and_spl():
     assert out["success"] == 0.0 and out["spl"] == 0.0 and out["robot_to_target_m"] == pytest.approx(2.0)
     ms.reset(truth)
     out = ms.finish(QueryOutcome(goal_xyz=None, final_xy=(1.9, 0.0), stopped=True, reason="no candidate accepted"))
-    assert out["success"] == 0.0 and out["goal_error_m"] is None
+    assert out["success"] == 0.0 and out["goal_error_m"] is None and out["pose_error_m"] is None
+
+
+def test_pose_error_is_the_distance_between_belief_and_truth():
+    truth = QueryTruth(target_aabbs=[((2, 0, 0.7), (2.1, 0.1, 0.8))], start_xy=(0, 0), shortest_path_m=1.0, relocated=False)
+    ms = MeasureSet.default()
+    ms.reset(truth)
+    out = ms.finish(QueryOutcome(goal_xyz=None, final_xy=(1.0, 0.5), final_est_xy=(1.0, -1.0), stopped=True))
+    assert out["pose_error_m"] == pytest.approx(1.5)
+    recs = [{"episode": "a", "success": 0.0, "spl": 0.0, "goal_error_m": None, "relocated": False, "candidates_visited": 1,
+             "time_s": 5, "pose_error_m": e} for e in (0.1, 1.5, None)]
+    assert summarise(recs)["max_pose_error_m"] == 1.5
 
 
 def test_measure_dependencies_are_ordered():
