@@ -73,6 +73,24 @@ FLAT_FLOOR = 0.05
 # On bench seeds 4-11 with the D435i model (never the reported 0-3): ap50 0.33 -> 0.37, top-1
 # 0.74 -> 0.75.
 NORMAL_HOLE_FILL_PX = 2
+# Under D435i noise (sigma ~1 % z^2 per pixel, ~1.3 cm at 2.5 m after the 5 px median) 2-pixel
+# normals scatter by 20-30 degrees, so only ~33 % of the structure's pixels passed the plane
+# test on noisy bench frames (seeds 4-5) and the rest broke into speckle masks. Where no depth
+# edge or hole lies within NORMAL_WIDE_PX along an axis, that axis's difference spans
+# +-NORMAL_WIDE_PX pixels instead (edge-aware: objects keep their sharp 2-pixel normals at their
+# silhouettes). 0 = off. Structure on planes 0.33 -> 0.57, object pixels on planes 0.05 -> 0.06.
+NORMAL_WIDE_PX = 6
+# Each plane found by the normal test then grows over the connected pixels whose points lie on
+# it within max(its tolerance, PLANE_GROW_NOISE_K z^2) and whose colour (Lab of a 5 px RGB
+# median) is within PLANE_GROW_COLOUR_DE of the plane's median: noisy normals no longer decide,
+# and an object touching the plane differs in colour. With the wide normals: structure on planes
+# 0.79, object pixels 0.07; bench seeds 4-7 / 8-11 with sensor noise (never the reported 0-3):
+# top-1 0.763 -> 0.800 / 0.736 -> 0.744, top-3 0.800 -> 0.844 / 0.802 -> 0.843, image 0.692 ->
+# 0.745 / 0.629 -> 0.685, masks per frame 22.4 -> 15.7 / 22.7 -> 13.3 (docs/models.md).
+PLANE_GROW = True
+PLANE_GROW_NOISE_K = 0.004
+PLANE_GROW_COLOUR_DE = 15.0
+PLANE_GROW_MAX_NZ = 0.7  # a vertical plane does not grow onto up-facing pixels (a table top at its foot)
 # Plane specks: an island enclosed by a plane (>= SPECK_ENCLOSED of the ring SPECK_RING_PX around
 # it lies on planes) whose points sit on the ring's fitted plane (90th percentile of |residual|
 # below max(SPECK_MIN_M, SPECK_NOISE_K z^2): the depth noise of a median-filtered D435i) and whose
@@ -149,12 +167,26 @@ def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
     window = np.ones((2 * NORMAL_HOLE_FILL_PX + 1,) * 2, np.uint8)
     farthest = cv2.dilate(np.where(valid, frame.depth, 0).astype(np.float32), window)
     z_filled = np.where(valid, z, np.where(farthest > 0, farthest, np.nan)).astype(np.float32)
+    wide = NORMAL_WIDE_PX
+    if wide:  # the axes along which a +-wide window stays on one surface and inside the image
+        broken = (_depth_edges(frame.depth) | ~np.isfinite(z_filled)).astype(np.uint8)
+        wide_x = cv2.dilate(broken, np.ones((1, 2 * wide + 1), np.uint8)) == 0
+        wide_y = cv2.dilate(broken, np.ones((2 * wide + 1, 1), np.uint8)) == 0
+        wide_x[:, :wide] = wide_x[:, -wide:] = False
+        wide_y[:wide, :] = wide_y[-wide:, :] = False
     dx, dy = [], []
     for c in _camera_to_world(K, R, t, z_filled):
         ddx = np.zeros_like(c)
         ddy = np.zeros_like(c)
         ddx[:, 2:-2] = c[:, 4:] - c[:, :-4]
         ddy[2:-2, :] = c[4:, :] - c[:-4, :]
+        if wide:  # scaled to the 4-pixel span, so the cross product keeps its magnitude's meaning
+            wx = np.zeros_like(c)
+            wy = np.zeros_like(c)
+            wx[:, wide:-wide] = (c[:, 2 * wide:] - c[:, :-2 * wide]) * np.float32(2.0 / wide)
+            wy[wide:-wide, :] = (c[2 * wide:, :] - c[:-2 * wide, :]) * np.float32(2.0 / wide)
+            ddx = np.where(wide_x, wx, ddx)
+            ddy = np.where(wide_y, wy, ddy)
         dx.append(ddx)
         dy.append(ddy)
     n = [dx[1] * dy[2] - dx[2] * dy[1], dx[2] * dy[0] - dx[0] * dy[2], dx[0] * dy[1] - dx[1] * dy[0]]
@@ -213,17 +245,36 @@ def _peaks(values: np.ndarray, bin_m: float, min_count: int) -> list[float]:
     return [lo + (b + 0.5) * bin_m for b in peaks]
 
 
-def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: np.ndarray, min_count: int):
+def _grow_plane(seed: np.ndarray, near: np.ndarray, lab: np.ndarray | None) -> np.ndarray:
+    """The seed plus the pixels of `near` (on the plane's equation) connected to it, of its colour."""
+    if lab is not None and PLANE_GROW_COLOUR_DE > 0:
+        near = near & (np.linalg.norm(lab - np.median(lab[seed], 0), axis=-1) < PLANE_GROW_COLOUR_DE)
+    count, labels = cv2.connectedComponents((near | seed).astype(np.uint8), connectivity=4)
+    hit = np.zeros(count, bool)
+    hit[labels[seed]] = True
+    hit[0] = False
+    return hit[labels]
+
+
+def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: np.ndarray, min_count: int,
+                 z: np.ndarray | None = None, lab: np.ndarray | None = None):
     """Large horizontal planes (peaks of height among up-facing pixels) and large vertical ones
-    (peaks of offset per normal azimuth), each kept where it is large in metres."""
+    (peaks of offset per normal azimuth), each kept where it is large in metres, then grown over
+    the pixels on its equation (PLANE_GROW; z: depth, lab: colour, both at the same stride)."""
     plane = np.zeros(ok.shape, bool)
     raised = np.zeros(ok.shape, bool)
+    grow = PLANE_GROW and z is not None
+    if grow:
+        noise = PLANE_GROW_NOISE_K * z * z
+        tol_h, tol_v = np.maximum(PLANE_TOL_M, noise), np.maximum(2 * PLANE_TOL_M, 2 * noise)
     up = ok & (n[..., 2] > UP_COS)
     heights = world[..., 2]
     for z0 in _peaks(heights[up], 0.01, min_count):
         on = up & (np.abs(heights - z0) < PLANE_TOL_M)
         if on.sum() >= min_count:
             on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+            if grow and on.any():
+                on = _grow_plane(on, ok & (np.abs(heights - z0) < tol_h), lab)
             plane |= on
             if z0 > RAISED_PLANE_M:
                 raised |= on
@@ -240,7 +291,10 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
         for d0 in _peaks(offsets[near], 0.02, min_count):
             on = near & (np.abs(offsets - d0) < 2 * PLANE_TOL_M)
             if on.sum() >= min_count:
-                plane |= _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+                on = _large_parts(on, pixel_area, PLANE_MIN_AREA_M2)
+                if grow and on.any():
+                    on = _grow_plane(on, ok & (np.abs(offsets - d0) < tol_v) & (np.abs(n[..., 2]) < PLANE_GROW_MAX_NZ), lab)
+                plane |= on
     return plane, raised
 
 
@@ -260,8 +314,12 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
         # Planes are large by definition: finding them on every PLANE_STRIDE-th pixel loses
         # nothing but a pixel of their border, and costs a quarter.
         st = PLANE_STRIDE
+        lab = None
+        if PLANE_GROW and PLANE_GROW_COLOUR_DE > 0:
+            lab = cv2.cvtColor(cv2.medianBlur(np.ascontiguousarray(frame.rgb), 5), cv2.COLOR_RGB2LAB)[::st, ::st].astype(np.float32)
         plane_s, raised_s = _find_planes(world[::st, ::st], n[::st, ::st], ok[::st, ::st], pixel_area[::st, ::st] * st * st,
-                                         int(PLANE_MIN_FRACTION * h * w) // (st * st))
+                                         int(PLANE_MIN_FRACTION * h * w) // (st * st),
+                                         np.where(valid, depth, 0.0)[::st, ::st].astype(np.float32), lab)
         plane = cv2.resize(plane_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
         raised = cv2.resize(raised_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     # Plane masks are ragged at their borders (normals blur across edges): close small holes.
