@@ -51,6 +51,11 @@ class PerceptionConfig:
     # with a 5 px median (0.62 with two passes; a bilateral on top did not help). Lifting goals
     # uses the raw depth (its largest cluster already rejects the noise).
     depth_median_px: int = 5
+    # The depth sensor's noise, sigma = k z^2 per pixel (m); 0 = clean depth (renders). Under noise
+    # the plane finder takes edge-aware wide normals and grows planes by the expected noise
+    # (falh/models/geometric.py): a D435i (k ~ 0.01) left ~2/3 of its walls off the planes, as
+    # speckle masks. Whoever owns the sensor sets it (the closed loop, from the robot's camera).
+    depth_noise_k: float = 0.0
     # Adjacent-fragment unions: after equation (1), every pair of masks at most pair_union_gap_px
     # empty pixels apart whose union covers at most this share of the image is also proposed, so
     # an object split into two pieces (by colour, or by a depth step across it) has one mask for
@@ -85,6 +90,8 @@ class PerceptionConfig:
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
         _check(self.mask_hole_grow_px >= 0, "perception.mask_hole_grow_px", "must be >= 0")
+        _check(math.isfinite(self.depth_noise_k) and self.depth_noise_k >= 0, "perception.depth_noise_k",
+               "must be a finite number >= 0 (sigma = k z^2 in metres)")
 
 
 @dataclass(frozen=True)

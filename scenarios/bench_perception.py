@@ -165,8 +165,11 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
     t0 = time.perf_counter()
     groups = render_bench_frames(cfg) if groups is None else groups
     render_s = time.perf_counter() - t0
-    pipeline = PerceptionPipeline.from_config(cfg.perception)
-    text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
+    perception = cfg.perception
+    if cfg.sensor_noise:  # the segmenters are told the noise of the sensor the frames went through
+        perception = replace(perception, depth_noise_k=D435iConfig().depth_noise_k)
+    pipeline = PerceptionPipeline.from_config(perception)
+    text_encoder = TEXT_ENCODERS.create(perception.text_encoder, perception)
     scored: list[tuple[float, bool]] = []
     n_gt = 0
     hits: dict[str, list[bool]] = {k: [] for k in RETRIEVAL_KEYS}

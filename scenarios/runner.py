@@ -184,6 +184,9 @@ class EpisodeRunner:
 
     def _run(self, apt, rig, log: _Logger, wall0: float) -> EpisodeResult:
         cfg = falh_preset(self.scenario.falh_preset)
+        # The robot's depth camera sets the noise its segmenters expect (clean renders: 0).
+        noise_k = rig.config.camera.depth_noise_k if rig.config.camera_enabled else 0.0
+        cfg = dataclasses.replace(cfg, perception=dataclasses.replace(cfg.perception, depth_noise_k=noise_k))
         pipeline = PerceptionPipeline.from_config(cfg.perception)
         text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
         memory = Memory(cfg.memory, cfg.perception.feature_dim)

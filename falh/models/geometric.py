@@ -73,22 +73,24 @@ FLAT_FLOOR = 0.05
 # On bench seeds 4-11 with the D435i model (never the reported 0-3): ap50 0.33 -> 0.37, top-1
 # 0.74 -> 0.75.
 NORMAL_HOLE_FILL_PX = 2
-# Under D435i noise (sigma ~1 % z^2 per pixel, ~1.3 cm at 2.5 m after the 5 px median) 2-pixel
-# normals scatter by 20-30 degrees, so only ~33 % of the structure's pixels passed the plane
-# test on noisy bench frames (seeds 4-5) and the rest broke into speckle masks. Where no depth
-# edge or hole lies within NORMAL_WIDE_PX along an axis, that axis's difference spans
-# +-NORMAL_WIDE_PX pixels instead (edge-aware: objects keep their sharp 2-pixel normals at their
-# silhouettes). 0 = off. Structure on planes 0.33 -> 0.57, object pixels on planes 0.05 -> 0.06.
+# Depth noise (PerceptionConfig.depth_noise_k > 0: the sensor's sigma = k z^2 per pixel). Under
+# a D435i's noise (k = 0.01: ~1.3 cm at 2.5 m after the 5 px median) 2-pixel normals scatter by
+# 20-30 degrees, so only ~33 % of the structure's pixels passed the plane test on noisy bench
+# frames (seeds 4-5) and the rest broke into speckle masks. Then:
+# - where no depth edge or hole lies within NORMAL_WIDE_PX along an axis, that axis's difference
+#   spans +-NORMAL_WIDE_PX pixels (edge-aware: objects keep their sharp 2-pixel normals at their
+#   silhouettes). Structure on planes 0.33 -> 0.57, object pixels on planes 0.05 -> 0.06;
+# - each plane found by the normal test grows over the connected pixels whose points lie on it
+#   within max(its tolerance, PLANE_GROW_NOISE_RATIO k z^2) and whose colour (Lab of a 5 px RGB
+#   median) is within PLANE_GROW_COLOUR_DE of the plane's median: noisy normals no longer decide,
+#   and an object touching the plane differs in colour. Structure on planes 0.79, object pixels
+#   0.07. Bench seeds 4-7 / 8-11 with sensor noise (docs/models.md): top-1 0.763 -> 0.800 /
+#   0.736 -> 0.744, top-3 0.800 -> 0.844 / 0.802 -> 0.843, image 0.692 -> 0.745 / 0.629 -> 0.685,
+#   masks per frame 22.4 -> 15.7 / 22.7 -> 13.3.
+# Clean depth (k = 0) keeps the 2-pixel normals and the plain plane test: on clean renders the
+# growth cost top-1 (0.800 -> 0.770 on seeds 4-7), as precise normals already find the planes.
 NORMAL_WIDE_PX = 6
-# Each plane found by the normal test then grows over the connected pixels whose points lie on
-# it within max(its tolerance, PLANE_GROW_NOISE_K z^2) and whose colour (Lab of a 5 px RGB
-# median) is within PLANE_GROW_COLOUR_DE of the plane's median: noisy normals no longer decide,
-# and an object touching the plane differs in colour. With the wide normals: structure on planes
-# 0.79, object pixels 0.07; bench seeds 4-7 / 8-11 with sensor noise (never the reported 0-3):
-# top-1 0.763 -> 0.800 / 0.736 -> 0.744, top-3 0.800 -> 0.844 / 0.802 -> 0.843, image 0.692 ->
-# 0.745 / 0.629 -> 0.685, masks per frame 22.4 -> 15.7 / 22.7 -> 13.3 (docs/models.md).
-PLANE_GROW = True
-PLANE_GROW_NOISE_K = 0.004
+PLANE_GROW_NOISE_RATIO = 0.4  # the 5 px median leaves ~0.4 of the per-pixel sigma
 PLANE_GROW_COLOUR_DE = 15.0
 PLANE_GROW_MAX_NZ = 0.7  # a vertical plane does not grow onto up-facing pixels (a table top at its foot)
 # Plane specks: an island enclosed by a plane (>= SPECK_ENCLOSED of the ring SPECK_RING_PX around
@@ -154,9 +156,10 @@ def _camera_to_world(K: np.ndarray, R: np.ndarray, t: np.ndarray, z: np.ndarray)
     return [R[i, 0] * xc + R[i, 1] * yc + R[i, 2] * z + t[i] for i in range(3)]
 
 
-def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
+def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray, wide: int = 0):
     """World points, camera-facing unit normals, their validity and each pixel's metric area.
-    Component-wise (one contiguous (H, W) plane per coordinate): ~3x faster than (H, W, 3) ops."""
+    Component-wise (one contiguous (H, W) plane per coordinate): ~3x faster than (H, W, 3) ops.
+    wide > 0: edge-aware +-wide pixel differences where the window stays on one surface."""
     K = frame.K
     z = np.where(valid, frame.depth, np.nan).astype(np.float32)
     R = frame.T_world_cam[:3, :3].astype(np.float32)
@@ -167,7 +170,6 @@ def _world_points_and_normals(frame: RGBDFrame, valid: np.ndarray):
     window = np.ones((2 * NORMAL_HOLE_FILL_PX + 1,) * 2, np.uint8)
     farthest = cv2.dilate(np.where(valid, frame.depth, 0).astype(np.float32), window)
     z_filled = np.where(valid, z, np.where(farthest > 0, farthest, np.nan)).astype(np.float32)
-    wide = NORMAL_WIDE_PX
     if wide:  # the axes along which a +-wide window stays on one surface and inside the image
         broken = (_depth_edges(frame.depth) | ~np.isfinite(z_filled)).astype(np.uint8)
         wide_x = cv2.dilate(broken, np.ones((1, 2 * wide + 1), np.uint8)) == 0
@@ -257,15 +259,16 @@ def _grow_plane(seed: np.ndarray, near: np.ndarray, lab: np.ndarray | None) -> n
 
 
 def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: np.ndarray, min_count: int,
-                 z: np.ndarray | None = None, lab: np.ndarray | None = None):
+                 z: np.ndarray | None = None, lab: np.ndarray | None = None, depth_noise_k: float = 0.0):
     """Large horizontal planes (peaks of height among up-facing pixels) and large vertical ones
-    (peaks of offset per normal azimuth), each kept where it is large in metres, then grown over
-    the pixels on its equation (PLANE_GROW; z: depth, lab: colour, both at the same stride)."""
+    (peaks of offset per normal azimuth), each kept where it is large in metres; under depth
+    noise (depth_noise_k > 0) each then grows over the pixels on its equation (z: depth, lab:
+    colour, both at the same stride as the rest)."""
     plane = np.zeros(ok.shape, bool)
     raised = np.zeros(ok.shape, bool)
-    grow = PLANE_GROW and z is not None
+    grow = depth_noise_k > 0 and z is not None
     if grow:
-        noise = PLANE_GROW_NOISE_K * z * z
+        noise = PLANE_GROW_NOISE_RATIO * depth_noise_k * z * z
         tol_h, tol_v = np.maximum(PLANE_TOL_M, noise), np.maximum(2 * PLANE_TOL_M, 2 * noise)
     up = ok & (n[..., 2] > UP_COS)
     heights = world[..., 2]
@@ -298,7 +301,7 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
     return plane, raised
 
 
-def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
+def analyse(frame: RGBDFrame, min_area: int, depth_noise_k: float = 0.0) -> FrameGeometry:
     h, w = frame.shape
     depth = frame.depth
     with np.errstate(invalid="ignore"):
@@ -310,16 +313,16 @@ def analyse(frame: RGBDFrame, min_area: int) -> FrameGeometry:
     edges = _depth_edges(depth)
     world = n = None
     if valid.sum() >= min_area:
-        world, n, ok, pixel_area = _world_points_and_normals(frame, valid)
+        world, n, ok, pixel_area = _world_points_and_normals(frame, valid, NORMAL_WIDE_PX if depth_noise_k > 0 else 0)
         # Planes are large by definition: finding them on every PLANE_STRIDE-th pixel loses
         # nothing but a pixel of their border, and costs a quarter.
         st = PLANE_STRIDE
         lab = None
-        if PLANE_GROW and PLANE_GROW_COLOUR_DE > 0:
+        if depth_noise_k > 0 and PLANE_GROW_COLOUR_DE > 0:
             lab = cv2.cvtColor(cv2.medianBlur(np.ascontiguousarray(frame.rgb), 5), cv2.COLOR_RGB2LAB)[::st, ::st].astype(np.float32)
         plane_s, raised_s = _find_planes(world[::st, ::st], n[::st, ::st], ok[::st, ::st], pixel_area[::st, ::st] * st * st,
                                          int(PLANE_MIN_FRACTION * h * w) // (st * st),
-                                         np.where(valid, depth, 0.0)[::st, ::st].astype(np.float32), lab)
+                                         np.where(valid, depth, 0.0)[::st, ::st].astype(np.float32), lab, depth_noise_k)
         plane = cv2.resize(plane_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
         raised = cv2.resize(raised_s.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).astype(bool)
     # Plane masks are ragged at their borders (normals blur across edges): close small holes.
@@ -423,15 +426,17 @@ class _GeometryCache:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._frame: RGBDFrame | None = None
+        self._key: tuple | None = None
         self._geometry: FrameGeometry | None = None
 
-    def get(self, frame: RGBDFrame, min_area: int) -> FrameGeometry:
+    def get(self, frame: RGBDFrame, min_area: int, depth_noise_k: float = 0.0) -> FrameGeometry:
+        key = (min_area, depth_noise_k)
         with self._lock:
-            if self._frame is frame and self._geometry is not None:
+            if self._frame is frame and self._key == key and self._geometry is not None:
                 return self._geometry
-        geometry = analyse(frame, min_area)
+        geometry = analyse(frame, min_area, depth_noise_k)
         with self._lock:
-            self._frame, self._geometry = frame, geometry
+            self._frame, self._key, self._geometry = frame, key, geometry
         return geometry
 
 
@@ -502,10 +507,11 @@ def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int
 class GeometricBoxProposer:
     def __init__(self, config: PerceptionConfig) -> None:
         self.min_area = config.min_mask_area_px
+        self.depth_noise_k = config.depth_noise_k
         self.min_score = config.models.min_region_score
 
     def propose(self, frame: RGBDFrame) -> BoxSet:
-        geometry = GEOMETRY.get(frame, self.min_area)
+        geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         if geometry.empty:
             return BoxSet.empty()
         boxes, scores = _island_boxes(geometry, frame.shape, self.min_area)
@@ -519,9 +525,10 @@ class DepthBoxSegmenter:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.min_area = config.min_mask_area_px
+        self.depth_noise_k = config.depth_noise_k
 
     def segment_boxes(self, frame: RGBDFrame, boxes: np.ndarray) -> np.ndarray:
-        geometry = GEOMETRY.get(frame, self.min_area)
+        geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         masks = np.zeros((len(boxes), *frame.shape), bool)
         if geometry.empty:
             return masks
@@ -549,6 +556,7 @@ class ColourGeometricSegmenter:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.min_area = config.min_mask_area_px
+        self.depth_noise_k = config.depth_noise_k
         self.min_score = config.models.min_region_score
         self._criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 10, 1.0)
 
@@ -569,7 +577,7 @@ class ColourGeometricSegmenter:
 
     def segment(self, frame: RGBDFrame) -> MaskSet:
         h, w = frame.shape
-        geometry = GEOMETRY.get(frame, self.min_area)
+        geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         empty = MaskSet(np.zeros((0, h, w), bool), np.zeros(0))
         if geometry.empty:
             return empty

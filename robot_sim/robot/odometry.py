@@ -201,6 +201,15 @@ class LidarOdometryConfig:
     # the same map are not independent, so the filter alone would shrink its covariance far
     # below the true error; this term is added to the published covariance.
     map_error_std: tuple[float, float, float] = (0.012, 0.012, math.radians(0.25))
+    # Wheel slip (the robot pushing against a floor object the LiDAR passes over) moves the wheel
+    # prediction away from the truth faster than the filter's noise model allows, and the gate
+    # then refuses every registration that would correct it: in studio 302 the estimate ran off
+    # by 1.6 m on dead reckoning while 1,400 good matches were gated out. After this many
+    # consecutive gated scans, a registration that is well constrained (its position sigma below
+    # recovery_max_sigma_m, its rms residual below recovery_max_rms_m) replaces the estimate.
+    recovery_after_gated: int = 5
+    recovery_max_sigma_m: float = 0.05
+    recovery_max_rms_m: float = 0.05
     matcher: ScanMatcherConfig = field(default_factory=ScanMatcherConfig)
 
 
@@ -211,6 +220,7 @@ class OdometryStats:
     empty_scans: int = 0
     match_failures: int = 0
     gated_out: int = 0
+    recoveries: int = 0  # estimates replaced by a registration after persistent gating (wheel slip)
 
 
 def _residual_with_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -233,6 +243,7 @@ class LidarOdometry:
         self.ekf.x = np.zeros(4)
         self.ekf.P = np.diag([1e-6, 1e-6, 1e-6, cfg.initial_bias_std ** 2])
         self.stats = OdometryStats()
+        self._gated_in_a_row = 0
 
     @property
     def pose(self) -> np.ndarray:
@@ -289,12 +300,35 @@ class LidarOdometry:
         S = _H @ self.ekf.P @ _H.T + result.covariance
         if float(innovation @ np.linalg.solve(S, innovation)) > self.cfg.gate_chi2:
             self.stats.gated_out += 1
-            return False
-        self.ekf.update(result.pose, HJacobian=lambda _x: _H, Hx=lambda x: _H @ x,
-                        R=result.covariance, residual=_residual_with_angle)
-        self.ekf.x[2] = wrap_angle(self.ekf.x[2])
+            self._gated_in_a_row += 1
+            if not self._recover(result):
+                return False
+        else:
+            self._gated_in_a_row = 0
+            self.ekf.update(result.pose, HJacobian=lambda _x: _H, Hx=lambda x: _H @ x,
+                            R=result.covariance, residual=_residual_with_angle)
+            self.ekf.x[2] = wrap_angle(self.ekf.x[2])
         self.stats.updates += 1
         pose = self.pose
         if self.matcher.wants_keyframe(pose):
             self.matcher.insert(points_base, pose)
+        return True
+
+    def _recover(self, result: MatchResult) -> bool:
+        """After persistent gating, take a well-constrained registration as the pose (see
+        LidarOdometryConfig.recovery_after_gated); True when it did."""
+        cfg = self.cfg
+        if cfg.recovery_after_gated <= 0 or self._gated_in_a_row < cfg.recovery_after_gated:
+            return False
+        sigma_xy = math.sqrt(float(np.linalg.eigvalsh(result.covariance[:2, :2])[-1]))
+        if sigma_xy > cfg.recovery_max_sigma_m or result.rms_residual > cfg.recovery_max_rms_m:
+            return False
+        self.ekf.x[:3] = result.pose
+        self.ekf.x[2] = wrap_angle(self.ekf.x[2])
+        self.ekf.P[:3, :] = 0.0
+        self.ekf.P[:, :3] = 0.0
+        self.ekf.P[:3, :3] = result.covariance
+        self.ekf.P[3, 3] = max(self.ekf.P[3, 3], cfg.initial_bias_std ** 2)
+        self._gated_in_a_row = 0
+        self.stats.recoveries += 1
         return True

@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import numpy as np
@@ -7,6 +8,7 @@ from robot_sim.robot import frames
 from robot_sim.robot.odometry import (LidarOdometry, LidarOdometryConfig, LocalMapMatcher, ScanMatcherConfig,
                                       WheelModel)
 from robot_sim.robot.rig import Rig, RigConfig
+from tests.robot.fixture_world import add_box, build_fixture_world
 
 MODEL = WheelModel(wheel_radius=0.06, track_width=0.34)
 
@@ -118,3 +120,27 @@ def test_lidar_odometry_beats_dead_reckoning_on_a_short_drive(world):
     assert lidar_err < 3.0 * np.sqrt(cov[0, 0] + cov[1, 1])      # the covariance is not overconfident
     assert np.sqrt(cov[0, 0] + cov[1, 1]) < 0.1
     assert abs(rig.odometry.gyro_bias - rig.gyro.bias) < 0.5 * abs(rig.gyro.bias) + 5e-4
+
+
+@pytest.mark.parametrize("recovery_after_gated", [0, 5])
+def test_wheel_slip_against_a_low_obstacle_does_not_lose_the_pose(recovery_after_gated):
+    """The robot pushes against a block below the LiDAR plane: the wheels turn, the base barely
+    moves. Without recovery the gate refuses every registration that disagrees with the wheels,
+    and the estimate runs off on dead reckoning; with it, a good registration takes over."""
+    world = build_fixture_world()
+    try:
+        add_box(world.client, (0.6, 0.0, 0.05), (0.05, 0.4, 0.05), (0.5, 0.5, 0.5, 1))
+        cfg = RigConfig(camera_enabled=False, seed=4)
+        cfg = dataclasses.replace(cfg, odometry=dataclasses.replace(cfg.odometry, recovery_after_gated=recovery_after_gated))
+        rig = Rig(world, cfg, spawn_pose=(0.0, 0.0, 0.0))
+        for v, t in ((0.4, 4.0), (-0.3, 2.0)):
+            rig.set_velocity(v, 0.0)
+            for _ in range(int(t / 0.1)):
+                rig.step(0.1)
+        error, _ = _pose_error(rig, rig.estimated_T_world_base())
+        if recovery_after_gated:
+            assert error < 0.05 and rig.odometry_stats.recoveries > 0
+        else:
+            assert error > 0.3 and rig.odometry_stats.gated_out > 20  # the failure the recovery exists for
+    finally:
+        world.close()
