@@ -183,3 +183,44 @@ def test_a_patch_lying_on_its_plane_in_its_colour_is_plane_not_an_object():
     assert specks(0.10)[1] is False  # stands 10 cm out of the floor: an object
     assert specks(0.01, island_colour=(40, 160, 60))[1] is False  # flat, but not the floor's colour
     assert specks(0.01, plane_around=False)[1] is False  # not enclosed by a plane
+
+
+def test_a_noisy_wall_is_found_as_a_plane_when_the_sensor_noise_is_known():
+    """A wall 3 m ahead under D435i-like noise (sigma = 0.01 z^2, then the pipeline's median):
+    2-pixel normals scatter too widely for the plane test, so the wall is one big non-plane
+    region unless the segmenters are told the noise; the box in front of it stays an object."""
+    from falh.models.geometric import analyse
+    from falh.perception.pipeline import median_filtered_depth
+
+    h, w, f = 240, 424, 210.0
+    K = np.array([[f, 0, w / 2 - 0.5], [0, f, h / 2 - 0.5], [0, 0, 1]])
+    T = np.eye(4)
+    T[:3, :3] = [[0, 0, 1], [-1, 0, 0], [0, -1, 0]]  # optical z forward = world x, camera 0.5 m up
+    T[2, 3] = 0.5
+    v = np.arange(h)[:, None] - K[1, 2]
+    with np.errstate(divide="ignore"):
+        floor_z = np.where(v > 0, 0.5 * f / v, np.inf)
+    depth = np.minimum(np.full((h, w), 3.0), np.broadcast_to(floor_z, (h, w))).astype(np.float32)
+    wall = depth == 3.0
+    rgb = np.where(wall[..., None], np.array((200, 200, 190), np.uint8), np.array((150, 120, 90), np.uint8)).astype(np.uint8)
+    box = np.zeros((h, w), bool)
+    box[100:140, 190:230] = True
+    depth[box] = 2.5
+    rgb[box] = (180, 40, 40)
+    wall &= ~box
+    noise = np.random.default_rng(0).standard_normal(depth.shape).astype(np.float32) * 0.01 * depth ** 2
+    frame = median_filtered_depth(RGBDFrame(rgb, (depth + noise).astype(np.float32), K, T, 0.0), 5)
+
+    def wall_on_planes_and_box_iou(depth_noise_k):
+        g = analyse(frame, 64, depth_noise_k)
+        islands = [g.islands == label for label in range(1, len(g.island_stats)) if g.island_stats[label][4] >= 64]
+        return (g.plane & wall).sum() / wall.sum(), max((m & box).sum() / (m | box).sum() for m in islands)
+
+    unaware, aware = wall_on_planes_and_box_iou(0.0), wall_on_planes_and_box_iou(0.01)
+    assert unaware[0] < 0.2 and aware[0] > 0.9
+    assert aware[1] > 0.9
+
+
+def test_depth_noise_must_be_a_non_negative_number():
+    with pytest.raises(FalhError, match="perception.depth_noise_k"):
+        dataclasses.replace(EMBEDDED_PERCEPTION, depth_noise_k=-0.01)
