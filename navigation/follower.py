@@ -34,6 +34,10 @@ class FollowerConfig:
     slow_clearance_m: float = 0.45        # closer to an obstacle than this -> slow down
     approach_dist_m: float = 0.6          # slow down over the last metres
     goal_xy_tol_m: float = 0.10
+    # No progress this near the goal (a slow final creep, a wheel on a flat object) counts as
+    # arrived: turn to the goal heading instead of backing away. In studio 302 one in five
+    # candidate drives ended "stuck" 9 cm from its goal, and the candidate was never looked at.
+    goal_close_enough_m: float = 0.25
     goal_yaw_tol_rad: float = 0.15
     blocked_check_m: float = 3.0          # check this much of the path ahead for new obstacles
     blocked_skip_m: float = 0.10          # ...ignoring the first part (the robot stands there)
@@ -147,7 +151,7 @@ class PathFollower:
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         alpha = math.atan2(ly, lx)
         remaining = float(self._cum[-1] - self._cum[self._index]) + float(d.min())
-        stuck = self._check_stuck(t, remaining + 0.3 * abs(alpha))
+        stuck = self._check_stuck(t, remaining + 0.3 * abs(alpha), near_goal=dist_goal <= cfg.goal_close_enough_m)
         if stuck is not None:
             return stuck
         if abs(alpha) > cfg.rotate_in_place_above_rad:
@@ -178,8 +182,9 @@ class PathFollower:
         self._last_v = v
         return FollowCommand(float(v), float(w), status, reason)
 
-    def _check_stuck(self, t: float, progress_measure: float) -> FollowCommand | None:
-        """No progress over the window -> start a recovery (back up if free, then rotate)."""
+    def _check_stuck(self, t: float, progress_measure: float, near_goal: bool = False) -> FollowCommand | None:
+        """No progress over the window -> start a recovery (back up if free, then rotate), or,
+        near_goal, finish with the final rotation (see goal_close_enough_m)."""
         cfg = self.config
         self._history.append((t, progress_measure))
         while self._history and self._history[0][0] < t - cfg.stuck_window_s:
@@ -187,6 +192,10 @@ class PathFollower:
         t_old, m_old = self._history[0]
         if t - t_old < 0.9 * cfg.stuck_window_s or m_old - progress_measure >= cfg.stuck_min_progress_m:
             return None
+        if near_goal:
+            self._history.clear()
+            self._final_rotation = True
+            return self._cmd(0.0, 0.0, FINAL_ROTATION, f"no closer than {cfg.goal_close_enough_m} m: close enough")
         if self._recoveries >= cfg.max_recoveries:
             return self._cmd(0.0, 0.0, STUCK, f"no progress for {cfg.stuck_window_s:.1f} s after "
                                               f"{self._recoveries} recoveries")

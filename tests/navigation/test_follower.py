@@ -61,3 +61,28 @@ def test_no_progress_triggers_recovery_then_stuck():
     assert RECOVERING in statuses
     assert cmd.status == STUCK and "no progress" in cmd.reason
     assert cmd.v == 0.0 and cmd.w == 0.0
+
+
+def test_no_progress_near_the_goal_turns_to_its_heading_and_arrives():
+    """Translation blocked 0.18 m short of the goal (a slow creep, a wheel on a flat object):
+    close enough, so the follower turns to the goal heading and reports reached, not stuck."""
+    cfg = FollowerConfig(stuck_window_s=1.0)
+    follower = PathFollower(cfg)
+    follower.set_path(np.array([[0.5, 1.5], [1.0, 1.5], [1.48, 1.5]]), goal_yaw=math.pi / 2)
+    robot = Unicycle(Pose2D(1.3, 1.5, 0.0))
+    grid = World.empty(6.0, 3.0).truth_cost_grid()
+    t, statuses = 0.0, []
+    while t < 20.0:
+        cmd = follower.step(robot.pose, t, grid)
+        statuses.append(cmd.status)
+        if cmd.done:
+            break
+        robot.step(0.0, cmd.w, DT)  # the wheels turn the robot but cannot move it forward
+        t += DT
+    assert cmd.status == REACHED and RECOVERING not in statuses
+    assert abs(math.remainder(robot.pose.yaw - math.pi / 2, 2 * math.pi)) <= cfg.goal_yaw_tol_rad
+    # Far from the goal the same stall is still a recovery, then stuck.
+    far = PathFollower(cfg)
+    far.set_path(np.array([[0.5, 1.5], [1.0, 1.5], [1.48, 1.5]]), goal_yaw=math.pi / 2)
+    cmd, statuses, _ = drive(far, Unicycle(Pose2D(0.6, 1.5, 0.0)), grid, max_t=30.0, moves=False)
+    assert RECOVERING in statuses and cmd.status == STUCK
