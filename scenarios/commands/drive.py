@@ -150,6 +150,7 @@ def _drive(apt, rig_cfg, args) -> dict:
         "empty_scans": stats.empty_scans,
         "match_failures": stats.match_failures,
         "gated_out": stats.gated_out,
+        "odometry_recoveries": stats.recoveries,
         "clipped_commands": rig.stats.clipped_commands,
         "replans": replans,
         "seed": args.seed,
