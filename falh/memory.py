@@ -152,6 +152,14 @@ class MemorySnapshot:
             out[entry_of[first]] = points[first]
         return out
 
+    def mask_scores(self, query: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(similarity, world point) of every live stored mask: the whole memory's answer to a
+        query, for rankings that group masks into objects rather than cells."""
+        rows, _, points = self._live_rows()
+        if not len(rows):
+            return np.zeros(0), np.zeros((0, 3))
+        return np.einsum("ij,j->i", self.matrix, self._query(query))[rows].astype(np.float64), points
+
     def views_near(self, query: np.ndarray, xyz, radius_m: float) -> np.ndarray:
         """Per entry, the best similarity among its features whose point lies within radius_m of
         xyz (-inf for entries with none): every stored view's verdict on one object."""

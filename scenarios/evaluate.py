@@ -203,12 +203,12 @@ def markdown_table(summary: dict, records: list[dict]) -> str:
     def fmt(v):
         return "-" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
 
-    lines = ["| targets | queries | success rate | SPL | mean goal error (m) | mean candidates | mean time (s) | max pose error (m) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| targets | queries | success rate | SPL | mean goal error (m) | mean candidates | mean time (s) | max pose error (m) | memory ranks target first |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, block in (("all", summary), ("static", summary["static"]), ("relocated", summary["relocated"])):
         lines.append(f"| {name} | {block['queries']} | {fmt(block['success_rate'])} | {fmt(block['spl'])} | "
                      f"{fmt(block['mean_goal_error_m'])} | {fmt(block['mean_candidates_visited'])} | {fmt(block['mean_time_s'])} | "
-                     f"{fmt(block.get('max_pose_error_m'))} |")
+                     f"{fmt(block.get('max_pose_error_m'))} | {fmt(block.get('memory_first_rate'))} |")
     lines += ["", "| episode | # | query | kind | target | relocated | success | SPL | goal error | reason |",
               "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in records:

@@ -251,11 +251,39 @@ def geodesic_to_targets(free: np.ndarray, origin_xy: tuple[float, float], resolu
     return float(dist[goal].min())
 
 
+def memory_rank_of_target(similarity: np.ndarray, points: np.ndarray, target_aabbs: list[AABB],
+                          same_object_m: float = 0.5, near_m: float = 0.5) -> tuple[int | None, float | None]:
+    """Scoring side: where the memory itself ranks the target, as (1-based object rank, score).
+    Stored masks are taken best first and grouped into objects (a mask within same_object_m of
+    a better group's first mask is that object); the target's rank is that of the first group
+    whose first mask lies within near_m of a target's box. No stored mask near a target gives
+    (None, None): the memory never saw it, so no visit order can find it; masks near it that all
+    fall in a better neighbour's group give (None, their best score). Separates a failure of the
+    memory from one of the search that follows."""
+    finite = np.isfinite(similarity) & np.isfinite(points).all(axis=1)
+    order = np.flatnonzero(finite)[np.argsort(-similarity[finite], kind="stable")]
+    if not target_aabbs or not len(order):
+        return None, None
+    near = np.array([min(point_to_aabb(p, a) for a in target_aabbs) <= near_m for p in points[order]])
+    if not near.any():
+        return None, None
+    seeds: list[np.ndarray] = []
+    for i, is_target in zip(order, near):
+        p = points[i]
+        if seeds and np.min(np.linalg.norm(np.asarray(seeds) - p, axis=1)) <= same_object_m:
+            continue
+        seeds.append(p)
+        if is_target:
+            return len(seeds), float(similarity[i])
+    return None, float(similarity[order[near][0]])  # only ever seen inside a neighbour's group
+
+
 def summarise(records: list[dict]) -> dict:
     """Success rate, SPL and goal error over query records; also split static / relocated."""
     def block(rs: list[dict]) -> dict:
         errors = [r["goal_error_m"] for r in rs if r.get("goal_error_m") is not None]
         pose_errors = [r["pose_error_m"] for r in rs if r.get("pose_error_m") is not None]
+        ranks = [r["target_memory_rank"] == 1 for r in rs if "target_memory_rank" in r]
         return {
             "queries": len(rs),
             "success_rate": round(float(np.mean([r["success"] for r in rs])), 4) if rs else None,
@@ -264,6 +292,9 @@ def summarise(records: list[dict]) -> dict:
             "mean_candidates_visited": round(float(np.mean([r["candidates_visited"] for r in rs])), 3) if rs else None,
             "mean_time_s": round(float(np.mean([r["time_s"] for r in rs])), 2) if rs else None,
             "max_pose_error_m": round(float(max(pose_errors)), 4) if pose_errors else None,
+            # The memory's own answer at the query's start was the target: the ceiling a perfect
+            # search would reach with this memory (success rate below it: the search lost it).
+            "memory_first_rate": round(float(np.mean(ranks)), 4) if ranks else None,
         }
 
     out = block(records)

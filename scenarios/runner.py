@@ -34,7 +34,7 @@ from robot_sim.errors import SimError
 from robot_sim.robot.rig import Rig, rig_preset
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
-from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, point_to_aabb
+from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb
 from scenarios.reference_images import render_reference
 from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
 from scenarios.spec import EventSpec, QuerySpec, Scenario
@@ -301,6 +301,9 @@ class EpisodeRunner:
         query = Query(text=spec.text) if spec.text is not None else Query(
             image=render_reference(spec.image.category, spec.image.variant, spec.image.seed))
         encoded = self.localizer.encode(query)
+        self.thread.flush()
+        rank_at_start = memory_rank_of_target(*self.thread.snapshot().mask_scores(encoded.vector), truth.target_aabbs,
+                                              near_m=self.scenario.tolerances.goal_to_target_m)
         label = spec.text if spec.text is not None else f"image of a {spec.image.variant or ''} {spec.image.category}".replace("  ", " ")
         self._event_text(f"query {index}: {label}")
         outcome = QueryOutcome()
@@ -394,6 +397,11 @@ class EpisodeRunner:
                   "target": spec.target.object or spec.target.category, "relocated": truth.relocated,
                   **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
                   "reason": reason, "start_xy": [round(v, 3) for v in start_true],
+                  # Scoring side: the memory's own rank for the target when the query began (None:
+                  # no stored mask near it), and the LiDAR odometry's resets so far this episode.
+                  "target_memory_rank": rank_at_start[0],
+                  "target_memory_score": None if rank_at_start[1] is None else round(rank_at_start[1], 4),
+                  "odometry_recoveries": session.rig.odometry_stats.recoveries,
                   "visits": self._score_visits(visits, truth)}
         if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):
             record["shortest_path_m"] = None

@@ -40,6 +40,8 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     for key in ("success", "spl", "goal_error_m", "candidates_visited", "time_s", "path_length_m", "memory_mb", "reason"):
         assert key in rec
     assert rec["time_s"] <= 25.0 + 1.0 and rec["memory_mb"] > 0
+    assert rec["target_memory_rank"] is None or rec["target_memory_rank"] >= 1
+    assert isinstance(rec["odometry_recoveries"], int) and rec["odometry_recoveries"] >= 0
     assert read_jsonl(folder / "out" / "queries.jsonl") == [json.loads(json.dumps(rec, sort_keys=True))]
     summary = json.loads((folder / "out" / "summary.json").read_text())
     for key in ("episodes", "queries", "success_rate", "spl", "mean_goal_error_m", "wall_s", "static", "relocated"):

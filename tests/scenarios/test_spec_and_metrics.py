@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from scenarios.errors import ScenarioError
-from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, point_to_aabb, summarise
+from scenarios.metrics import (MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb,
+                               summarise)
 from scenarios.spec import load_scenario, parse_scenario
 
 GOOD = {
@@ -99,6 +100,22 @@ def test_pose_error_is_the_distance_between_belief_and_truth():
     recs = [{"episode": "a", "success": 0.0, "spl": 0.0, "goal_error_m": None, "relocated": False, "candidates_visited": 1,
              "time_s": 5, "pose_error_m": e} for e in (0.1, 1.5, None)]
     assert summarise(recs)["max_pose_error_m"] == 1.5
+
+
+def test_memory_rank_groups_masks_into_objects():
+    target = [((2.0, 0.0, 0.7), (2.1, 0.1, 0.8))]
+    # Two views of a distractor at (0, 0) outscore the target; a third mask 0.3 m from the
+    # distractor is the same object; the target's own masks come next.
+    sims = np.array([0.9, 0.8, 0.7, 0.6, 0.5])
+    pts = np.array([[0, 0, 0.7], [0.05, 0, 0.7], [0.3, 0, 0.7], [2.05, 0.05, 0.75], [np.nan] * 3])
+    assert memory_rank_of_target(sims, pts, target) == (2, pytest.approx(0.6))
+    assert memory_rank_of_target(sims[:3], pts[:3], target) == (None, None)  # never stored near it
+    # Seen only merged into a neighbour's group: no rank of its own, but its score is kept.
+    assert memory_rank_of_target(np.array([0.9, 0.4]), np.array([[1.7, 0, 0.7], [2.05, 0.05, 0.75]]), target,
+                                 near_m=0.1) == (None, pytest.approx(0.4))
+    recs = [{"episode": "a", "success": 0.0, "spl": 0.0, "goal_error_m": None, "relocated": False, "candidates_visited": 1,
+             "time_s": 5, "target_memory_rank": r} for r in (1, 2, None, 1)]
+    assert summarise(recs)["memory_first_rate"] == 0.5
 
 
 def test_measure_dependencies_are_ordered():
