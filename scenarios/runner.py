@@ -691,11 +691,17 @@ class EpisodeRunner:
         return status, f"{prefix}{status}: {why}"
 
     def _score_visits(self, visits: list[dict], truth: QueryTruth) -> list[dict]:
-        """Scoring side: how far each visit's possible goal was from the nearest target AABB."""
+        """Scoring side: how far each visit's possible goal was from the nearest target AABB, and
+        which object it lay on (None: none within 0.25 m, i.e. furniture or structure), so that a
+        wrong goal names the distractor."""
+        objects = list(self.apt.registry)
         for v in visits:
             for key, error in (("goal_xyz", "goal_error_m"), ("memory_xyz", "memory_error_m")):
                 if key in v and truth.target_aabbs:
                     v[error] = round(min(point_to_aabb(v[key], a) for a in truth.target_aabbs), 3)
+            if "goal_xyz" in v and objects:
+                gap, nearest = min((point_to_aabb(v["goal_xyz"], o.aabb), o.id) for o in objects)
+                v["goal_object"] = nearest if gap <= 0.25 else None
         return visits
 
     # ---- per-tick hooks ---------------------------------------------------------------------

@@ -158,6 +158,25 @@ def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch
     # its lifted cluster); which goals come up depends on OMPL's process-wide RNG, which earlier
     # episodes in this process have advanced, so only the form is checked here.
     assert all("memory_score" in v and (v["memory_score"] is None or -1.0 <= v["memory_score"] <= 1.0) for v in possible)
+    # Each goal names the object it lay on (scoring side), or None for furniture and structure.
+    assert all("goal_object" in v and (v["goal_object"] is None or isinstance(v["goal_object"], str)) for v in possible)
+
+
+def test_scored_visits_name_the_object_under_each_goal():
+    from types import SimpleNamespace
+
+    from scenarios.metrics import QueryTruth
+    from scenarios.runner import EpisodeRunner
+
+    mug = SimpleNamespace(id="mug_01", aabb=((1.0, 0.0, 0.7), (1.1, 0.1, 0.8)))
+    book = SimpleNamespace(id="book_02", aabb=((3.0, 0.0, 0.7), (3.2, 0.2, 0.75)))
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.apt = SimpleNamespace(registry=[mug, book])
+    truth = QueryTruth(target_aabbs=[mug.aabb], start_xy=(0, 0), shortest_path_m=1.0, relocated=False)
+    visits = runner._score_visits([{"goal_xyz": [3.1, 0.1, 0.8]}, {"goal_xyz": [1.05, 0.05, 0.75]},
+                                   {"goal_xyz": [6.0, 0.0, 0.4]}], truth)
+    assert [v["goal_object"] for v in visits] == ["book_02", "mug_01", None]
+    assert visits[1]["goal_error_m"] == 0.0 and visits[0]["goal_error_m"] == pytest.approx(2.0, abs=1e-3)
 
 
 def test_falh_preset_override_replaces_each_scenarios_own(tmp_path, monkeypatch):
