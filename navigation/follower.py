@@ -126,6 +126,10 @@ class PathFollower:
             return self._recover(pose, t, grid)
         # --- goal handling -------------------------------------------------------------
         if self._final_rotation or dist_goal <= cfg.goal_xy_tol_m:
+            if not self._final_rotation:
+                # Progress is heading error from here on, not path length: the drive's history
+                # would read a slow arrival as a rotation that makes no progress.
+                self._history.clear()
             self._final_rotation = True
             if self.goal_yaw is None:
                 return self._cmd(0.0, 0.0, REACHED, f"within {cfg.goal_xy_tol_m} m of the goal")

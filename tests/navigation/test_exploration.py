@@ -77,11 +77,13 @@ def test_camera_coverage_explorer_shows_the_camera_every_free_patch():
     assert session.status == "done", session.reason
     assert seen_free.mean() >= 0.95 and camera_seen.mean() >= 0.75   # LiDAR frontiers alone: ~0.25
     assert collisions == 0
-    # A second search of the mapped flat: nothing is left unseen, unless only the camera's later
-    # frames count (seen_since), and then the explorer has camera patches to offer again.
+    # A second search of the mapped flat by the same explorer: nothing it has not tried is left
+    # unseen (a fresh explorer may retry a patch the camera cannot see from any pose it reached),
+    # unless only the camera's later frames count (seen_since), and then the explorer has camera
+    # patches to offer again.
     nav, robot = explore.last
-    again = ExplorationSession(nav, CameraCoverageExplorer(look_around_before_done=False),
-                               use_goal_yaw=True)
+    session.explorer.look_around_before_done = False
+    again = ExplorationSession(nav, session.explorer, use_goal_yaw=True)
     again.step(robot.pose, 1000.0)
     assert again.status == "done"
     # (the whole flat is one patch now, and its nearest cell lies behind a wall: more targets)

@@ -86,3 +86,18 @@ def test_no_progress_near_the_goal_turns_to_its_heading_and_arrives():
     far.set_path(np.array([[0.5, 1.5], [1.0, 1.5], [1.48, 1.5]]), goal_yaw=math.pi / 2)
     cmd, statuses, _ = drive(far, Unicycle(Pose2D(0.6, 1.5, 0.0)), grid, max_t=30.0, moves=False)
     assert RECOVERING in statuses and cmd.status == STUCK
+
+
+def test_arriving_with_the_heading_far_off_turns_instead_of_declaring_stuck():
+    """The final rotation measures progress in heading, the drive in path length: arriving
+    0.1 m from the goal, the last seconds of the drive must not count as a rotation without
+    progress (in studio 302 such arrivals ended "stuck" 9.8 cm from the goal)."""
+    # A slow approach (beside furniture the follower slows to ~0.1 m/s), and no recovery left
+    # to hide a stall.
+    cfg = FollowerConfig(max_recoveries=0, v_max=0.12)
+    follower = PathFollower(cfg)
+    follower.set_path(np.array([[0.5, 1.5], [1.5, 1.5], [2.5, 1.5]]), goal_yaw=math.pi)
+    robot = Unicycle(Pose2D(0.5, 1.5, 0.0))
+    cmd, statuses, _ = drive(follower, robot, World.empty(6.0, 3.0).truth_cost_grid())
+    assert cmd.status == REACHED, cmd
+    assert abs(math.remainder(robot.pose.yaw - math.pi, 2 * math.pi)) <= cfg.goal_yaw_tol_rad
