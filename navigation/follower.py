@@ -35,8 +35,7 @@ class FollowerConfig:
     approach_dist_m: float = 0.6          # slow down over the last metres
     goal_xy_tol_m: float = 0.10
     # No progress this near the goal (a slow final creep, a wheel on a flat object) counts as
-    # arrived: turn to the goal heading instead of backing away. In studio 302 one in five
-    # candidate drives ended "stuck" 9 cm from its goal, and the candidate was never looked at.
+    # arrived: turn to the goal heading instead of backing away.
     goal_close_enough_m: float = 0.25
     goal_yaw_tol_rad: float = 0.15
     blocked_check_m: float = 3.0          # check this much of the path ahead for new obstacles
