@@ -183,6 +183,11 @@ class LocalizerConfig:
     # from eight cells, while the target's new place went unseen.
     max_looks_per_object: int = 2
     look_radius_m: float = 0.5
+    # A cell still shows an object looked at max_looks_per_object times, but scores more than this
+    # above every view it was looked from: it stays a candidate, since a weak view's refutation
+    # says little about a strong one (static/304: a pan's 0.53 view went unvisited after looks
+    # from its 0.31 and 0.34 views found nothing). None = off.
+    relook_margin: float | None = None
 
     def __post_init__(self) -> None:
         _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
@@ -190,6 +195,8 @@ class LocalizerConfig:
         _check(self.visit_order in VISIT_ORDERS, "localizer.visit_order", f"must be one of {', '.join(VISIT_ORDERS)}")
         _check(self.max_looks_per_object >= 0, "localizer.max_looks_per_object", "must be >= 0 (0 = no limit)")
         _check(math.isfinite(self.look_radius_m) and self.look_radius_m > 0, "localizer.look_radius_m", "must be > 0")
+        _check(self.relook_margin is None or (math.isfinite(self.relook_margin) and self.relook_margin >= 0),
+               "localizer.relook_margin", "must be None or >= 0")
         _check(math.isfinite(self.object_separation_m) and self.object_separation_m >= 0,
                "localizer.object_separation_m", "must be >= 0")
         _check(math.isfinite(self.lambda_per_m) and self.lambda_per_m > 0, "localizer.lambda_per_m", "must be > 0")

@@ -257,13 +257,14 @@ class CoarseLocalizer:
         return encode_query(query, self.image_encoder, self.text_encoder)
 
     def _ranked(self, snap: MemorySnapshot, query: QueryLike, visited: Iterable[CellKey],
-                checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+                checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = (),
+                looked_scores: Sequence[float] = ()) -> list[Candidate]:
         """Top-K cells by s_i; with object_separation_m > 0, at most one cell per object (the best
         view of it), and none whose object lies near a point already checked."""
         encoded = self.encode(query)
         k, sep = self.config.top_k, self.config.object_separation_m
         if sep <= 0 and self.config.max_looks_per_object > 0 and len(looked_xyz):
-            return self._ranked_unless_looked_at(snap, encoded.vector, frozenset(visited), looked_xyz)
+            return self._ranked_unless_looked_at(snap, encoded.vector, frozenset(visited), looked_xyz, looked_scores)
         if sep <= 0:
             best, scores = snap.top_k_indices(encoded.vector, k, frozenset(visited))
             points = snap.best_points(encoded.vector, best)  # only the K candidates' rows
@@ -306,11 +307,15 @@ class CoarseLocalizer:
         return [dataclasses.replace(c, rank=r) for r, c in enumerate(rescored)]
 
     def _ranked_unless_looked_at(self, snap: MemorySnapshot, vector: np.ndarray, skip: frozenset,
-                                 looked_xyz: Sequence[np.ndarray]) -> list[Candidate]:
+                                 looked_xyz: Sequence[np.ndarray], looked_scores: Sequence[float] = ()) -> list[Candidate]:
         """The paper's top-K cells, less those whose best mask lies on an object already looked at
-        max_looks_per_object times."""
+        max_looks_per_object times (unless, with relook_margin, the cell's view is that much better
+        than every view the object was looked from; looked_scores holds each look's s_i)."""
         cfg = self.config
         looked = np.asarray(looked_xyz, dtype=float).reshape(-1, 3)
+        if cfg.relook_margin is not None and len(looked_scores) != len(looked):
+            raise FalhError(f"localizer: {len(looked)} looks but {len(looked_scores)} look scores")
+        look_scores = np.asarray(looked_scores, dtype=float) if cfg.relook_margin is not None else None
         scores = snap.scores(vector)
         order = sorted((i for i in np.flatnonzero(np.isfinite(scores)) if snap.entries[i].key not in skip),
                        key=lambda i: (-scores[i], snap.entries[i].key))
@@ -321,7 +326,9 @@ class CoarseLocalizer:
             for i in block:
                 e, point = snap.entries[i], points[i]
                 if np.isfinite(point).all():
-                    if int((np.linalg.norm(looked - point, axis=1) <= cfg.look_radius_m).sum()) >= cfg.max_looks_per_object:
+                    near = np.linalg.norm(looked - point, axis=1) <= cfg.look_radius_m
+                    if int(near.sum()) >= cfg.max_looks_per_object and (
+                            look_scores is None or scores[i] <= look_scores[near].max() + cfg.relook_margin):
                         continue
                 out.append(Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), len(out), e.stamp, _known(point)))
                 if len(out) == cfg.top_k:
@@ -329,17 +336,20 @@ class CoarseLocalizer:
         return out
 
     def candidates(self, query: QueryLike, visited: Iterable[CellKey] = (),
-                   checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> list[Candidate]:
+                   checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = (),
+                   looked_scores: Sequence[float] = ()) -> list[Candidate]:
         """Top-K candidates by s_i, best first; [] when the memory is empty."""
-        return self._ranked(self.source.snapshot(), query, visited, checked_xyz, looked_xyz)
+        return self._ranked(self.source.snapshot(), query, visited, checked_xyz, looked_xyz, looked_scores)
 
     def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = (),
-             checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = ()) -> VisitPlan:
+             checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = (),
+             looked_scores: Sequence[float] = ()) -> VisitPlan:
         """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited
         cells, objects near the world points in checked_xyz (already verified or rejected) and,
-        with max_looks_per_object, objects looked at that often (one entry of looked_xyz a look)."""
+        with max_looks_per_object, objects looked at that often (one entry of looked_xyz a look,
+        looked_scores the s_i of the cell it was looked from, needed with relook_margin)."""
         snap = self.source.snapshot()
-        ranked = self._ranked(snap, query, visited, checked_xyz, looked_xyz)
+        ranked = self._ranked(snap, query, visited, checked_xyz, looked_xyz, looked_scores)
         order, cost, method = solve_visit_order(
             robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
             self.config.lambda_per_m, self.distance, self.config.exact_max_k, self.config.visit_order,

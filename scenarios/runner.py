@@ -310,6 +310,7 @@ class EpisodeRunner:
         visited: set = set()
         checked: list[np.ndarray] = []  # object points already approached (verified or not)
         looked: list[np.ndarray] = []  # each looked-at candidate's object point, once per look
+        self._looked_scores: list[float] = []  # the coarse score of the cell each look was taken from
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
         verified: list = []  # (fine result, its visit record, memory score): objects confirmed from close by
         unconfirmed: list = []  # the same for objects seen above tau but not confirmed: a last resort
@@ -320,7 +321,8 @@ class EpisodeRunner:
         while session.sim_time < search_end and len(visits) < self.config.max_candidates_visited:
             self.thread.flush()
             pose = session.sense()
-            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked)
+            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
+                                       self._looked_scores)
             self._log_plan(encoded, plan)
             if verified and (not plan.candidates or max(v[2] for v in verified) >= max(c.score for c in plan.candidates)):
                 reason = "verified the best remaining object"
@@ -429,6 +431,7 @@ class EpisodeRunner:
         visit["status"] = "looked"
         if cand.object_xyz is not None:
             looked.append(cand.object_xyz)
+            self._looked_scores.append(float(cand.score))
         visit["fine_score"] = None if found is None or not math.isfinite(found.score) else round(found.score, 4)
         if found is not None and found.accepted:
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]

@@ -175,6 +175,37 @@ def test_an_object_looked_at_max_looks_times_stops_being_a_candidate():
     assert [c.key for c in every.candidates("red", visited=views[:2], looked_xyz=[mug, mug])] == [views[2], other]
 
 
+def test_a_much_better_view_of_an_object_looked_at_from_weak_views_stays_a_candidate():
+    """Two looks at the mug from its weak views (s 0.83 and 0.71) found nothing; its best view
+    (s 1.0) was never visited. With relook_margin 0.1 that view stays a candidate; with 0.2, or
+    without the option, the two looks rule the mug out."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    mug = np.array([3.0, 0.0, 0.8])
+    best = mem.insert(red[None], _cam(1.0, 0.0), 1.0, points=mug[None])
+    weak = [mem.insert(_mix(red, blue, 0.6), _cam(2.0, 1.0), 2.0, points=(mug + 0.2)[None]),
+            mem.insert(_mix(red, blue, 0.5), _cam(-1.0, 0.0), 3.0, points=(mug - 0.1)[None])]
+    other = mem.insert(_mix(red, blue, 0.3), _cam(0.0, 2.0), 4.0, points=np.array([[-2.0, 3.0, 0.5]]))
+    paper = _localizer(mem)
+    looks = dict(visited=weak, looked_xyz=[mug + 0.2, mug - 0.1])
+    scores = {c.key: c.score for c in paper.candidates("red")}
+    assert scores[weak[0]] == pytest.approx(0.6 / math.sqrt(0.52), abs=1e-3)
+
+    def ranked(margin):
+        loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
+                              LocalizerConfig(top_k=3, max_looks_per_object=2, relook_margin=margin))
+        return [c.key for c in loc.candidates("red", looked_scores=[scores[k] for k in weak], **looks)]
+
+    assert ranked(0.1) == [best, other]
+    assert ranked(0.2) == [other] and ranked(None) == [other]
+    strict = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
+                             LocalizerConfig(top_k=3, max_looks_per_object=2, relook_margin=0.1))
+    with pytest.raises(FalhError, match="look scores"):
+        strict.candidates("red", **looks)  # the option needs each look's score
+    with pytest.raises(FalhError, match="relook_margin"):
+        LocalizerConfig(relook_margin=-0.1)
+
+
 def test_object_views_rank_an_object_by_the_mean_of_its_best_views():
     """One odd view makes the lamp the best single match, but the mug is matched well in two
     views: by the max (object_views 1) the lamp comes first, by the mean of two views the mug."""
