@@ -186,7 +186,8 @@ class LocalizerConfig:
     # A cell still shows an object looked at max_looks_per_object times, but scores more than this
     # above every view it was looked from: it stays a candidate, since a weak view's refutation
     # says little about a strong one (static/304: a pan's 0.53 view went unvisited after looks
-    # from its 0.31 and 0.34 views found nothing). None = off.
+    # from its 0.31 and 0.34 views found nothing). None = off: with 0.1, static/304 gave 7/10, as
+    # without it (the pan found, two later queries lost), which one flat cannot tell from noise.
     relook_margin: float | None = None
 
     def __post_init__(self) -> None:
