@@ -207,9 +207,15 @@ class LidarOdometryConfig:
     # by 1.6 m on dead reckoning while 1,400 good matches were gated out. After this many
     # consecutive gated scans, a registration that is well constrained (its position sigma below
     # recovery_max_sigma_m, its rms residual below recovery_max_rms_m) replaces the estimate.
+    # Slip only loses motion the wheels reported: the true pose lies on the dead-reckoned path
+    # since the last accepted registration, short of its end. A recovering registration must lie
+    # within recovery_slack_m of that path. Without this test, registrations that sat 0.6 m off
+    # in x whatever the robot did (turning in place, driving across) replaced a correct estimate
+    # in dynamic/201 (docs/scenarios.md, "A false odometry recovery").
     recovery_after_gated: int = 5
     recovery_max_sigma_m: float = 0.05
     recovery_max_rms_m: float = 0.05
+    recovery_slack_m: float = 0.15
     matcher: ScanMatcherConfig = field(default_factory=ScanMatcherConfig)
 
 
@@ -229,6 +235,15 @@ def _residual_with_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return d
 
 
+def _distance_to_polyline(point: np.ndarray, path: np.ndarray) -> float:
+    if len(path) == 1:
+        return float(np.hypot(*(point - path[0])))
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.min(np.hypot(*(a + t[:, None] * ab - point).T)))
+
+
 _H = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0, 0]])
 
 
@@ -244,6 +259,8 @@ class LidarOdometry:
         self.ekf.P = np.diag([1e-6, 1e-6, 1e-6, cfg.initial_bias_std ** 2])
         self.stats = OdometryStats()
         self._gated_in_a_row = 0
+        # Dead-reckoned positions since the last accepted update: where slip may have left the robot.
+        self._path_since_update: list[tuple[float, float]] = [(0.0, 0.0)]
 
     @property
     def pose(self) -> np.ndarray:
@@ -269,6 +286,8 @@ class LidarOdometry:
         mid = th + dth / 2.0
         cm, sm = math.cos(mid), math.sin(mid)
         self.ekf.x = np.array([x + ds * cm, y + ds * sm, wrap_angle(th + dth), b])
+        if ds != 0.0:
+            self._path_since_update.append((float(self.ekf.x[0]), float(self.ekf.x[1])))
         F = np.eye(4)
         F[0, 2], F[1, 2] = -ds * sm, ds * cm
         F[0, 3], F[1, 3], F[2, 3] = ds * sm * dt / 2.0, -ds * cm * dt / 2.0, -dt
@@ -308,11 +327,15 @@ class LidarOdometry:
             self.ekf.update(result.pose, HJacobian=lambda _x: _H, Hx=lambda x: _H @ x,
                             R=result.covariance, residual=_residual_with_angle)
             self.ekf.x[2] = wrap_angle(self.ekf.x[2])
+            self._restart_path()
         self.stats.updates += 1
         pose = self.pose
         if self.matcher.wants_keyframe(pose):
             self.matcher.insert(points_base, pose)
         return True
+
+    def _restart_path(self) -> None:
+        self._path_since_update = [(float(self.ekf.x[0]), float(self.ekf.x[1]))]
 
     def _recover(self, result: MatchResult) -> bool:
         """After persistent gating, take a well-constrained registration as the pose (see
@@ -323,6 +346,8 @@ class LidarOdometry:
         sigma_xy = math.sqrt(float(np.linalg.eigvalsh(result.covariance[:2, :2])[-1]))
         if sigma_xy > cfg.recovery_max_sigma_m or result.rms_residual > cfg.recovery_max_rms_m:
             return False
+        if _distance_to_polyline(result.pose[:2], np.array(self._path_since_update)) > cfg.recovery_slack_m:
+            return False
         self.ekf.x[:3] = result.pose
         self.ekf.x[2] = wrap_angle(self.ekf.x[2])
         self.ekf.P[:3, :] = 0.0
@@ -330,5 +355,6 @@ class LidarOdometry:
         self.ekf.P[:3, :3] = result.covariance
         self.ekf.P[3, 3] = max(self.ekf.P[3, 3], cfg.initial_bias_std ** 2)
         self._gated_in_a_row = 0
+        self._restart_path()
         self.stats.recoveries += 1
         return True

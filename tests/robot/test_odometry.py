@@ -122,6 +122,43 @@ def test_lidar_odometry_beats_dead_reckoning_on_a_short_drive(world):
     assert abs(rig.odometry.gyro_bias - rig.gyro.bias) < 0.5 * abs(rig.gyro.bias) + 5e-4
 
 
+@pytest.mark.parametrize("motion", ["wheels spin, base stays", "turn in place", "drive across the offset"])
+def test_recovery_takes_only_registrations_on_the_dead_reckoned_path(motion):
+    """Slip loses motion the wheels reported, so the truth lies on the dead-reckoned path. Scans
+    that sit 0.3 m off in x while the robot turns in place, or drives along y, slid in the map:
+    the estimate must stand (dynamic/201 lost its pose that way)."""
+    rng = np.random.default_rng(1)
+    odo = LidarOdometry(LidarOdometryConfig(), MODEL)
+    odo.update_scan(_room_points((0, 0, 0), rng))           # the first scan builds the map
+    dt, step_m = 0.1, 0.05
+    truth = np.zeros(3)
+    for _ in range(12):
+        if motion == "wheels spin, base stays":
+            wheel = step_m / MODEL.wheel_radius
+            odo.predict(wheel, wheel, 0.0, dt)
+            seen_from = truth
+        elif motion == "turn in place":
+            odo.predict(-0.01, 0.01, 0.2, dt)
+            truth = truth + (0.0, 0.0, 0.2 * dt)
+            seen_from = truth + (0.3, 0.0, 0.0)
+        else:                                               # heading +y, driving straight
+            if truth[2] == 0.0:
+                odo.ekf.x[2] = truth[2] = math.pi / 2
+            wheel = step_m / MODEL.wheel_radius
+            odo.predict(wheel, wheel, 0.0, dt)
+            truth = truth + (0.0, step_m, 0.0)
+            seen_from = truth + (0.3, 0.0, 0.0)
+        odo.update_scan(_room_points(tuple(seen_from), rng))
+        if odo.stats.recoveries:
+            break
+    assert odo.stats.gated_out >= odo.cfg.recovery_after_gated
+    error = np.hypot(*(odo.pose[:2] - truth[:2]))
+    if motion == "wheels spin, base stays":
+        assert odo.stats.recoveries > 0 and error < 0.05
+    else:
+        assert odo.stats.recoveries == 0 and error < 0.05
+
+
 @pytest.mark.parametrize("recovery_after_gated", [0, 5])
 def test_wheel_slip_against_a_low_obstacle_does_not_lose_the_pose(recovery_after_gated):
     """The robot pushes against a block below the LiDAR plane: the wheels turn, the base barely
