@@ -20,12 +20,13 @@ import numpy as np
 
 from falh.config import PerceptionConfig
 from falh.models.config import DEFAULT_HEAD, ModelsConfig
-from falh.models.embedded import BACKBONE_DIM, EfficientNetBackbone, MiniLMTextEncoder
+from falh.models.embedded import BACKBONE_DIM, TUNED_PREFIX, EfficientNetBackbone, MiniLMTextEncoder
 from falh.models.weights import load_npz, save_npz
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
                                     AugmentConfig, CropDataConfig, CropSet, crops_from_apartment, crops_from_pipeline_masks)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
 from robot_sim.errors import SimError
+from scenarios.errors import ScenarioError
 from robot_sim.world.assets import CATEGORIES, COLOURS
 
 DATA_VERSION = 4
@@ -67,9 +68,21 @@ class TrainConfig:
     # Heads trained from seeds seed, seed+1, ... and merged into one wider head whose output is
     # the sum of theirs (each scaled to unit mean output norm): an ensemble at one head's cost.
     ensemble: int = 3
+    # Fine-tune the backbone from this MBConv block on (0 = a frozen backbone): blocks
+    # [tune_from_block:], the 1x1 head conv and its batch norm (statistics frozen) train with the
+    # first ensemble member, at tune_lr; the other members' heads then train on the tuned
+    # features. The tuned layers are stored in the head file. Block outputs below it are cached.
+    tune_from_block: int = 0
+    tune_lr: float = 2e-4
     # One intra-op thread: the head is small, a second thread on a shared 2-core machine makes a
     # step 2x slower, and one thread makes the float summation order (so the weights) reproducible.
     threads: int = 1
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.tune_from_block <= 15:  # EfficientNet-Lite0 has MBConv blocks 0-15
+            raise ScenarioError(f"train-encoder: tune_from_block must be in [0, 15], got {self.tune_from_block}")
+        if self.tune_lr <= 0:
+            raise ScenarioError(f"train-encoder: tune_lr must be > 0, got {self.tune_lr}")
 
 
 def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "plain") -> str:
@@ -139,16 +152,38 @@ def unpack_crops(pixels: np.ndarray, shapes: np.ndarray) -> list[np.ndarray]:
     return [pixels[a:b].reshape(int(h), int(w), 3) for a, b, (h, w) in zip(starts, ends, shapes)]
 
 
-def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | None = None) -> dict[str, np.ndarray]:
-    """Backbone features of every apartment's crops at cfg.crop_size_px, cached per apartment
-    and input size (rendering + features: ~15 s an apartment on 2 shared cores)."""
+def trunk_outputs(model, x, upto_block: int):
+    """The backbone's activations entering MBConv block `upto_block` (what fine-tuning starts from)."""
+    x = model._swish(model._bn0(model._conv_stem(x)))
+    for block in model._blocks[:upto_block]:
+        x = block(x)
+    return x
+
+
+def _trunk_features(backbone: EfficientNetBackbone, crops: list[np.ndarray], upto_block: int) -> np.ndarray:
+    import torch
+
+    out = []
+    with torch.inference_mode():
+        for start in range(0, len(crops), backbone.batch):
+            x = torch.from_numpy(backbone.preprocess(crops[start:start + backbone.batch]))
+            out.append(trunk_outputs(backbone.model, x, upto_block).numpy().astype(np.float16))
+    return np.concatenate(out) if out else np.zeros((0,), np.float16)
+
+
+def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | None = None,
+                   trunk_block: int = 0) -> dict[str, np.ndarray]:
+    """Backbone features of every apartment's crops at cfg.crop_size_px (pooled, or with
+    trunk_block > 0 the activations entering that block), cached per apartment, input size and
+    layer (rendering + features: ~15 s an apartment on 2 shared cores)."""
     skipped = [] if skipped is None else skipped
     parts = []
     t0 = time.perf_counter()
     backbone = None
     apartments = _apartments(cfg)
+    layer = f"-block{trunk_block}" if trunk_block else ""
     for i, (seed, training, kind) in enumerate(apartments):
-        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training, kind)}-{cfg.crop_size_px}px.npz"
+        path = cache_dir / f"encoder-features-{_apartment_key(cfg, seed, training, kind)}-{cfg.crop_size_px}px{layer}.npz"
         if not path.is_file():
             try:
                 data = apartment_crops(cfg, seed, training, cache_dir, kind)
@@ -159,7 +194,9 @@ def build_features(cfg: TrainConfig, cache_dir: Path, log, skipped: list[int] | 
                     skipped.append(seed)
                 continue
             backbone = backbone or EfficientNetBackbone(cfg.crop_size_px)
-            features = backbone.features(unpack_crops(data["pixels"], data["shapes"]))
+            crops = unpack_crops(data["pixels"], data["shapes"])
+            features = (_trunk_features(backbone, crops, trunk_block) if trunk_block
+                        else backbone.features(crops))
             save_npz(path, {"features": features.astype(np.float16), **{k: data[k] for k in LABEL_ARRAYS}})
             log(f"apartment {i + 1}/{len(apartments)} (seed {seed}{'' if kind == 'plain' else ', ' + kind}): {len(features)} crops, {time.perf_counter() - t0:.0f} s")
         parts.append(load_npz(path, ("features", *LABEL_ARRAYS), "feature cache"))
@@ -201,36 +238,48 @@ def label_tables(texts: list[TrainText], categories: np.ndarray, colours: np.nda
     return labels, pos, crop_label
 
 
-def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log,
-               look: np.ndarray | None = None):
+def _new_head(cfg: TrainConfig, dim: int):
     import torch
 
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
-    mean, std = feats.mean(0), feats.std(0) + 1e-4
-    x_all = torch.from_numpy(((feats - mean) / std).astype(np.float32))
+    if cfg.hidden:
+        return torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, cfg.hidden),
+                                   torch.nn.GELU(approximate="tanh"), torch.nn.Linear(cfg.hidden, dim))
+    return torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, dim))
+
+
+def _head_arrays(head, mean: np.ndarray, std: np.ndarray) -> dict[str, np.ndarray]:
+    import torch
+
+    linears = [m for m in head if isinstance(m, torch.nn.Linear)]
+    arrays = {"feat_mean": mean.astype(np.float32), "feat_std": std.astype(np.float32)}
+    for i, lin in enumerate(linears, 1):
+        arrays[f"w{i}"] = lin.weight.detach().numpy().T.astype(np.float16)
+        arrays[f"b{i}"] = lin.bias.detach().numpy().astype(np.float16)
+    return arrays
+
+
+def _fit(cfg: TrainConfig, n: int, embed, params, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log,
+         look: np.ndarray | None, rng: np.random.Generator) -> None:
+    """The shared training loop: embed(batch indices) -> unnormalised 384-d outputs."""
+    import torch
+
     t_emb = torch.from_numpy(text_emb)
     pos_t = torch.from_numpy(pos)
     lab_t = torch.from_numpy(crop_label)
-    look_t = torch.from_numpy(np.zeros(len(feats), np.int64) if look is None else look.astype(np.int64))
-    dim = text_emb.shape[1]
-    if cfg.hidden:
-        head = torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, cfg.hidden),
-                                   torch.nn.GELU(approximate="tanh"), torch.nn.Linear(cfg.hidden, dim))
-    else:
-        head = torch.nn.Sequential(torch.nn.Dropout(cfg.input_dropout), torch.nn.Linear(BACKBONE_DIM, dim))
-    opt = torch.optim.AdamW(head.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    steps_per_epoch = max(1, len(x_all) // cfg.batch)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
+    look_t = torch.from_numpy(np.zeros(n, np.int64) if look is None else look.astype(np.int64))
+    opt = torch.optim.AdamW(params, lr=cfg.lr, weight_decay=cfg.weight_decay)
+    steps_per_epoch = max(1, n // cfg.batch)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, [g["lr"] for g in opt.param_groups],
+                                                total_steps=cfg.epochs * steps_per_epoch)
     neg_inf = torch.tensor(-1e9)
     n_texts = len(text_emb)
-    torch.set_num_threads(cfg.threads)
     for epoch in range(cfg.epochs):
-        order = torch.from_numpy(rng.permutation(len(x_all)))
+        order = torch.from_numpy(rng.permutation(n))
         total = 0.0
+        t0 = time.perf_counter()
         for k in range(steps_per_epoch):
             idx = order[k * cfg.batch:(k + 1) * cfg.batch]
-            z = torch.nn.functional.normalize(head(x_all[idx]), dim=1)
+            z = torch.nn.functional.normalize(embed(idx), dim=1)
             p_all = pos_t[lab_t[idx]]
             # One positive text per crop, plus a random share of all texts as negatives: the
             # full 4k-text softmax costs 4x more per step for the same ranking signal.
@@ -251,14 +300,114 @@ def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos:
             opt.step()
             sched.step()
             total += float(loss.detach())
-        log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / steps_per_epoch:.3f}")
+        log(f"epoch {epoch + 1}/{cfg.epochs} loss {total / steps_per_epoch:.3f} ({time.perf_counter() - t0:.0f} s)")
+
+
+def train_head(cfg: TrainConfig, feats: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log,
+               look: np.ndarray | None = None):
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
+    mean, std = feats.mean(0), feats.std(0) + 1e-4
+    x_all = torch.from_numpy(((feats - mean) / std).astype(np.float32))
+    head = _new_head(cfg, text_emb.shape[1])
+    _fit(cfg, len(x_all), lambda idx: head(x_all[idx]), head.parameters(), crop_label, pos, text_emb, log, look, rng)
     head.eval()
-    linears = [m for m in head if isinstance(m, torch.nn.Linear)]
-    arrays = {"feat_mean": mean.astype(np.float32), "feat_std": std.astype(np.float32)}
-    for i, lin in enumerate(linears, 1):
-        arrays[f"w{i}"] = lin.weight.detach().numpy().T.astype(np.float16)
-        arrays[f"b{i}"] = lin.bias.detach().numpy().astype(np.float16)
-    return arrays
+    return _head_arrays(head, mean, std)
+
+
+def _tunable_top(model, start: int):
+    """Blocks [start:] + head conv + pooling of a copy of the backbone, as one module; batch-norm
+    statistics stay frozen (batches of 3x3 maps would make them noisy)."""
+    import copy
+
+    import torch
+
+    model = copy.deepcopy(model)
+
+    class Top(torch.nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.net = model
+
+        def forward(self, x):
+            m = self.net
+            blocks = m._blocks
+            for idx in range(start, len(blocks)):
+                rate = m._global_params.drop_connect_rate
+                x = blocks[idx](x, drop_connect_rate=rate * float(idx) / len(blocks) if rate else None)
+            return m._swish(m._bn1(m._conv_head(x))).mean(dim=(2, 3))
+
+        def train(self, mode: bool = True):
+            super().train(mode)
+            for mod in self.modules():
+                if isinstance(mod, torch.nn.modules.batchnorm._BatchNorm):
+                    mod.eval()
+            return self
+
+        def tuned_parameters(self):
+            for idx in range(start, len(model._blocks)):
+                yield from model._blocks[idx].parameters()
+            yield from model._conv_head.parameters()
+            yield from model._bn1.parameters()
+
+        def tuned_state(self) -> dict[str, np.ndarray]:
+            keep = tuple(f"_blocks.{i}." for i in range(start, len(model._blocks))) + ("_conv_head.", "_bn1.")
+            out = {}
+            for key, value in model.state_dict().items():
+                if key.startswith(keep) and not key.endswith("num_batches_tracked"):
+                    v = value.detach().numpy()
+                    # Batch-norm statistics in float32 (tiny, and a variance in fp16 loses digits).
+                    out[key] = v.astype(np.float32 if "running" in key else np.float16)
+            return out
+
+    for p in model.parameters():
+        p.requires_grad_(False)
+    top = Top()
+    for p in top.tuned_parameters():
+        p.requires_grad_(True)
+    return top
+
+
+def pooled_from_trunk(top, trunk: np.ndarray, batch: int = 1024) -> np.ndarray:
+    import torch
+
+    top.eval()
+    out = []
+    with torch.inference_mode():
+        for start in range(0, len(trunk), batch):
+            out.append(top(torch.from_numpy(trunk[start:start + batch].astype(np.float32))).numpy())
+    return np.concatenate(out).astype(np.float32)
+
+
+def train_tuned(cfg: TrainConfig, trunk: np.ndarray, crop_label: np.ndarray, pos: np.ndarray, text_emb: np.ndarray, log,
+                look: np.ndarray | None = None):
+    """The first ensemble member with the backbone's top layers: (head arrays, tuned top)."""
+    import torch
+
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    top = _tunable_top(EfficientNetBackbone(cfg.crop_size_px).model, cfg.tune_from_block)
+    torch.set_num_threads(cfg.threads)  # after the backbone load, which sets its own count
+    # The standardisation stays that of the ImageNet features the layers start from.
+    frozen = pooled_from_trunk(top, trunk)
+    mean, std = frozen.mean(0), frozen.std(0) + 1e-4
+    mean_t, std_t = torch.from_numpy(mean), torch.from_numpy(std)
+    head = _new_head(cfg, text_emb.shape[1])
+    top.train()
+    head.train()
+    params = [{"params": list(top.tuned_parameters()), "lr": cfg.tune_lr}, {"params": list(head.parameters()), "lr": cfg.lr}]
+
+    def embed(idx):
+        x = top(torch.from_numpy(trunk[idx.numpy()].astype(np.float32)))
+        return head((x - mean_t) / std_t)
+
+    _fit(cfg, len(trunk), embed, params, crop_label, pos, text_emb, log, look, rng)
+    head.eval()
+    top.eval()
+    return _head_arrays(head, mean, std), top
 
 
 def _same_look_loss(z, looks, temperature: float, neg_inf):
@@ -359,18 +508,28 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     text_encoder = MiniLMTextEncoder(PerceptionConfig())
     text_emb = text_embeddings(text_encoder, [t.text for t in texts], cache_dir, log)
     skipped: list[int] = []
-    data = build_features(cfg, cache_dir, log, skipped)
+    data = build_features(cfg, cache_dir, log, skipped, trunk_block=cfg.tune_from_block)
     t_data = time.perf_counter() - t0
-    feats = data["features"].astype(np.float32)
     categories, colours, split = data["category"], data["colour"], data["split"]
     labels, pos, crop_label = label_tables(texts, categories, colours)
     train = split == SPLIT_TRAIN
     look = look_labels(categories, data["variant"], colours)
     t1 = time.perf_counter()
-    members = [train_head(replace(cfg, seed=cfg.seed + k), feats[train], crop_label[train], pos, text_emb, log,
-                          look=look[train])
-               for k in range(cfg.ensemble)]
+    members, tuned = [], {}
+    if cfg.tune_from_block:
+        trunk = data["features"]
+        first, top = train_tuned(cfg, trunk[train], crop_label[train], pos, text_emb, log, look=look[train])
+        members.append(first)
+        tuned = {TUNED_PREFIX + k: v for k, v in top.tuned_state().items()}
+        feats = pooled_from_trunk(top, trunk)
+        del trunk, data["features"]
+    else:
+        feats = data["features"].astype(np.float32)
+    members += [train_head(replace(cfg, seed=cfg.seed + k), feats[train], crop_label[train], pos, text_emb, log,
+                           look=look[train])
+                for k in range(len(members), cfg.ensemble)]
     arrays = merge_heads(members, feats[train])
+    arrays.update(tuned)
     t_train = time.perf_counter() - t1
     arrays["crop_size"] = np.array(cfg.crop_size_px, np.int32)
     from falh.models.embedded import ProjectionHead
@@ -388,7 +547,7 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
         "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
         "train_apartments": cfg.n_train_apartments, "augment_apartments": cfg.n_augment_apartments,
         "mask_apartments": cfg.n_mask_apartments,
-        "ensemble": cfg.ensemble, "epochs": cfg.epochs, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
+        "ensemble": cfg.ensemble, "epochs": cfg.epochs, "tune_from_block": cfg.tune_from_block, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
         "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
         "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),
         "val_novel_mesh_top1": round(val_novel.get("top1", float("nan")), 4),

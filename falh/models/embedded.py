@@ -6,6 +6,7 @@ head comes from `falh-sim train-encoder`. Nothing here touches the network.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import threading
 from collections import OrderedDict
@@ -27,6 +28,9 @@ TEXT_DIM = 384
 _MEAN = np.array([0.485, 0.456, 0.406], np.float32) * 255.0
 _STD = np.array([0.229, 0.224, 0.225], np.float32) * 255.0
 HEAD_ARRAYS = ("feat_mean", "feat_std", "w1", "b1", "crop_size")
+# Head files may also carry fine-tuned backbone layers (`falh-sim train-encoder --tune-from-block`):
+# arrays named this prefix + a state-dict key replace those of the ImageNet checkpoint.
+TUNED_PREFIX = "backbone."
 
 
 def _torch(threads: int):
@@ -95,14 +99,51 @@ def _load_backbone(threads: int):
     return model.eval()
 
 
-class EfficientNetBackbone:
-    """Frozen ImageNet EfficientNet-Lite0, globally average-pooled 1280-d features."""
+def tuned_backbone_state(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {k[len(TUNED_PREFIX):]: v for k, v in arrays.items() if k.startswith(TUNED_PREFIX)}
 
-    def __init__(self, crop_size: int, threads: int = 2, batch: int = 64) -> None:
+
+def _load_tuned_backbone(threads: int, tuned: dict[str, np.ndarray], source: str):
+    """The ImageNet model with the layers a head file fine-tuned replaced (a copy: the plain
+    model stays shared)."""
+    import copy
+
+    torch = _torch(threads)
+    model = copy.deepcopy(_Once.get(("effnet", threads), lambda: _load_backbone(threads)))
+    state = model.state_dict()
+    unknown = sorted(k for k in tuned if k not in state)
+    if unknown:
+        raise FalhError(f"image head {source}: backbone arrays {unknown[:3]} match no EfficientNet-Lite0 layer")
+    for key, value in tuned.items():
+        if tuple(value.shape) != tuple(state[key].shape):
+            raise FalhError(f"image head {source}: backbone array {key} has shape {value.shape}, "
+                            f"the model wants {tuple(state[key].shape)}")
+        state[key] = torch.from_numpy(np.asarray(value).astype(np.float32)).to(state[key].dtype)
+    model.load_state_dict(state)
+    return model.eval()
+
+
+class EfficientNetBackbone:
+    """ImageNet EfficientNet-Lite0 (some top layers optionally fine-tuned by train-encoder),
+    globally average-pooled 1280-d features."""
+
+    def __init__(self, crop_size: int, threads: int = 2, batch: int = 64,
+                 tuned: dict[str, np.ndarray] | None = None, source: str = "") -> None:
         self.crop_size = crop_size
         self.threads = threads
         self.batch = batch
-        self._model = _Once.get(("effnet", threads), lambda: _load_backbone(threads))
+        if tuned:
+            # Keyed by content: a retrained head at the same path must not get the old layers.
+            digest = hashlib.sha256(b"".join(k.encode() + np.ascontiguousarray(v).tobytes()
+                                             for k, v in sorted(tuned.items()))).hexdigest()
+            self._model = _Once.get(("effnet-tuned", threads, digest),
+                                    lambda: _load_tuned_backbone(threads, tuned, source))
+        else:
+            self._model = _Once.get(("effnet", threads), lambda: _load_backbone(threads))
+
+    @property
+    def model(self):
+        return self._model
 
     def preprocess(self, crops: Sequence[np.ndarray]) -> np.ndarray:
         batch = np.stack([square_resize(np.asarray(c, np.uint8), self.crop_size) for c in crops]).astype(np.float32)
@@ -157,11 +198,13 @@ class EfficientNetMiniLMImageEncoder:
 
     def __init__(self, config: PerceptionConfig) -> None:
         models: ModelsConfig = config.models
-        self.head = ProjectionHead.load(models.head_path())
+        arrays = load_npz(models.head_path(), HEAD_ARRAYS, "image encoder head")
+        self.head = ProjectionHead(arrays, models.head_path())
         if self.head.crop_size != models.crop_size_px:
             raise FalhError(f"image head {self.head.source} was trained at {self.head.crop_size} px crops but "
                             f"perception.models.crop_size_px is {models.crop_size_px}")
-        self.backbone = EfficientNetBackbone(models.crop_size_px, models.torch_threads)
+        self.backbone = EfficientNetBackbone(models.crop_size_px, models.torch_threads,
+                                             tuned=tuned_backbone_state(arrays), source=str(self.head.source.resolve()))
         self.flip_average = models.flip_average
 
     @property

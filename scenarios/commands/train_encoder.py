@@ -30,6 +30,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
     p.add_argument("--hidden", type=non_negative_int, default=d.hidden, help="hidden width of the head (0 = linear)")
     p.add_argument("--ensemble", type=non_negative_int, default=d.ensemble, help="heads trained from consecutive seeds and merged")
+    p.add_argument("--tune-from-block", type=non_negative_int, default=d.tune_from_block,
+                   help="fine-tune the backbone's MBConv blocks from this one on (0 = frozen backbone, 15 = last block only)")
+    p.add_argument("--tune-lr", type=float, default=d.tune_lr, help="learning rate of the fine-tuned backbone layers")
     p.add_argument("--out", type=Path, default=DEFAULT_HEAD, help="where to write the head (.npz)")
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="backbone-feature cache")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
@@ -39,5 +42,6 @@ def run(args: argparse.Namespace) -> dict:
     cfg = TrainConfig(seed=args.seed, n_train_apartments=args.train_apartments, n_val_apartments=args.val_apartments,
                       data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views), epochs=args.epochs,
                       hidden=args.hidden, n_augment_apartments=args.augment_apartments,
-                      n_mask_apartments=args.mask_apartments, ensemble=max(1, args.ensemble))
+                      n_mask_apartments=args.mask_apartments, ensemble=max(1, args.ensemble),
+                      tune_from_block=args.tune_from_block, tune_lr=args.tune_lr)
     return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
