@@ -387,10 +387,12 @@ def train_tuned(cfg: TrainConfig, trunk: np.ndarray, crop_label: np.ndarray, pos
     """The first ensemble member with the backbone's top layers: (head arrays, tuned top)."""
     import torch
 
-    torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
     top = _tunable_top(EfficientNetBackbone(cfg.crop_size_px).model, cfg.tune_from_block)
-    torch.set_num_threads(cfg.threads)  # after the backbone load, which sets its own count
+    # Seeded after the backbone load, whose random initialisation (before the checkpoint replaces
+    # it) draws from torch's generator the first time only; threads too, which the load sets.
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
     # The standardisation stays that of the ImageNet features the layers start from.
     frozen = pooled_from_trunk(top, trunk)
     mean, std = frozen.mean(0), frozen.std(0) + 1e-4

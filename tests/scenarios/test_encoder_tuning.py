@@ -76,6 +76,9 @@ def test_tuning_moves_only_the_top_layers_and_keeps_batch_norm_statistics():
     assert "_conv_head.weight" in moved
     assert all(np.array_equal(after[k], before[k]) for k in after if "running" in k)
     assert arrays["w1"].shape[0] == 1280 and arrays["w2"].shape[1] == 384
+    again, top_again = train_tuned(cfg, trunk, crop_label, pos, text_emb, lambda msg: None)
+    assert all(np.array_equal(v, top_again.tuned_state()[k]) for k, v in after.items())   # reproducible
+    assert all(np.array_equal(v, again[k]) for k, v in arrays.items())
 
 
 def test_tune_from_block_outside_the_backbone_is_refused():
