@@ -286,7 +286,10 @@ class LidarOdometry:
         mid = th + dth / 2.0
         cm, sm = math.cos(mid), math.sin(mid)
         self.ekf.x = np.array([x + ds * cm, y + ds * sm, wrap_angle(th + dth), b])
-        if ds != 0.0:
+        # A point every centimetre at most: the path stays short over long gated stretches, and
+        # 1 cm is far below recovery_slack_m.
+        last = self._path_since_update[-1]
+        if math.hypot(self.ekf.x[0] - last[0], self.ekf.x[1] - last[1]) >= 0.01:
             self._path_since_update.append((float(self.ekf.x[0]), float(self.ekf.x[1])))
         F = np.eye(4)
         F[0, 2], F[1, 2] = -ds * sm, ds * cm
