@@ -72,8 +72,10 @@ class TrainConfig:
     # [tune_from_block:], the 1x1 head conv and its batch norm (statistics frozen) train with the
     # first ensemble member, at tune_lr; the other members' heads then train on the tuned
     # features. The tuned layers are stored in the head file. Block outputs below it are cached.
-    tune_from_block: int = 0
-    tune_lr: float = 2e-4
+    # Block 15 at 1e-3 (the committed head, session 12): validation top-1 0.634 -> 0.754 against
+    # the frozen backbone, for ~5 ms a crop a step (blocks 12-15: ~20 ms, too slow on 2 cores).
+    tune_from_block: int = 15
+    tune_lr: float = 1e-3
     # One intra-op thread: the head is small, a second thread on a shared 2-core machine makes a
     # step 2x slower, and one thread makes the float summation order (so the weights) reproducible.
     threads: int = 1

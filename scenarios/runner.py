@@ -393,6 +393,9 @@ class EpisodeRunner:
         truth.target_aabbs = end_truth.target_aabbs
         truth.relocated = end_truth.relocated or truth.relocated
         scores = measures.finish(outcome)
+        self.thread.flush()
+        rank_at_end = memory_rank_of_target(*self.thread.snapshot().mask_scores(encoded.vector), truth.target_aabbs,
+                                            near_m=self.scenario.tolerances.goal_to_target_m)
         if not truth.target_aabbs:
             reason = "target no longer exists (removed)"
         record = {"episode": self.episode_id, "query_index": index, "query": label, "kind": spec.kind,
@@ -403,6 +406,8 @@ class EpisodeRunner:
                   # no stored mask near it), and the LiDAR odometry's resets so far this episode.
                   "target_memory_rank": rank_at_start[0],
                   "target_memory_score": None if rank_at_start[1] is None else round(rank_at_start[1], 4),
+                  # ... and at its end, against where the target is then: did the search store it?
+                  "target_memory_rank_end": rank_at_end[0],
                   "odometry_recoveries": session.rig.odometry_stats.recoveries,
                   "visits": self._score_visits(visits, truth)}
         if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):

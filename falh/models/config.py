@@ -14,7 +14,8 @@ DEFAULT_HEAD = WEIGHTS_DIR / "effnet_lite0_minilm_head.npz"
 
 @dataclass(frozen=True)
 class ModelsConfig:
-    # The projection head trained by `falh-sim train-encoder` (committed, 4.7 MB float16 npz).
+    # The projection head trained by `falh-sim train-encoder` (committed, 6.6 MB float16 npz with
+    # the backbone's fine-tuned last block).
     # Empty = the committed file.
     image_head_path: str = ""
     # 96 px: crops are ~30 px on their long side at 424x240, so larger inputs only add cost

@@ -178,10 +178,6 @@ class ProjectionHead:
             raise FalhError(f"image head {source}: expected {BACKBONE_DIM} -> {TEXT_DIM}, got "
                             f"{self.layers[0][0].shape[0]} -> {self.layers[-1][0].shape[1]}")
 
-    @staticmethod
-    def load(path: Path) -> "ProjectionHead":
-        return ProjectionHead(load_npz(path, HEAD_ARRAYS, "image encoder head"), path)
-
     def __call__(self, features: np.ndarray) -> np.ndarray:
         x = (features - self.feat_mean) / self.feat_std
         for i, (w, b) in enumerate(self.layers):

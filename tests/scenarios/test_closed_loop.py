@@ -41,6 +41,7 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
         assert key in rec
     assert rec["time_s"] <= 25.0 + 1.0 and rec["memory_mb"] > 0
     assert rec["target_memory_rank"] is None or rec["target_memory_rank"] >= 1
+    assert rec["target_memory_rank_end"] is None or rec["target_memory_rank_end"] >= 1
     assert isinstance(rec["odometry_recoveries"], int) and rec["odometry_recoveries"] >= 0
     assert read_jsonl(folder / "out" / "queries.jsonl") == [json.loads(json.dumps(rec, sort_keys=True))]
     summary = json.loads((folder / "out" / "summary.json").read_text())
