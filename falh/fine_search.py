@@ -101,11 +101,20 @@ def largest_cluster(points: np.ndarray, radius: float, min_points: int) -> np.nd
 
 
 def lift_mask(mask: np.ndarray, frame: RGBDFrame, config: LiftConfig) -> np.ndarray:
-    """World-frame points of the accepted mask (possibly empty: no valid depth)."""
-    m = mask
+    """World-frame points of the accepted mask (possibly empty: no valid depth). When the
+    eroded mask leaves no cluster, the whole mask is lifted: a thin or leafy object (a plant's
+    leaves, whose edge pixels the camera voids) can lose every valid pixel to erosion, and its
+    edge-mixed depth is a better goal than none."""
     if config.erode_px > 0:
         kernel = np.ones((2 * config.erode_px + 1,) * 2, np.uint8)
-        m = cv2.erode(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+        eroded = cv2.erode(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+        points = _lift_pixels(eroded, frame, config)
+        if len(points):
+            return points
+    return _lift_pixels(mask, frame, config)
+
+
+def _lift_pixels(m: np.ndarray, frame: RGBDFrame, config: LiftConfig) -> np.ndarray:
     cam = back_project(m, frame.depth, frame.K, config.depth_min_m, config.depth_max_m)
     if len(cam) > config.max_points:
         keep = np.sort(np.random.default_rng(config.seed).choice(len(cam), config.max_points, replace=False))

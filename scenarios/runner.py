@@ -71,8 +71,8 @@ class RunnerConfig:
     max_candidates_visited: int = 8
     # When the memory's candidates give no confident match, explore again for up to this many
     # more checks: the places not seen during the query first (a moved object's new place is
-    # where the memory's views are old), checking any cell that a fresh view scores above every
-    # possible goal so far. 0 = off (the paper: the best of the candidates, or nothing).
+    # where the memory's views are old), checking any cell that a fresh view scores above tau.
+    # 0 = off (the paper: the best of the candidates, or nothing).
     search_unseen_checks: int = 0
     search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
@@ -449,8 +449,10 @@ class EpisodeRunner:
         """The memory's candidates gave no confident match: the target may have moved (or never
         been stored) where the memory's views are old. Explore again, counting as seen only what
         the camera saw during this query, and whenever a view taken in this search scores above
-        every possible goal so far, check that cell as a candidate. Stops at a confident match,
-        after search_unseen_checks checks, or at search_end. Returns the query's reason."""
+        tau, check that cell as a candidate; the final choice among all possible goals stays by
+        score. (A bar of "above every possible goal so far" checked 3 cells in 30 queries.) Stops
+        at a confident match, after search_unseen_checks checks, or at search_end. Returns the
+        query's reason."""
         session, cfg = self.session, self.config
         t_start = session.sim_time
         tau = self.fine.config.tau if encoded.query.is_text else self.fine.config.tau_image
@@ -467,9 +469,8 @@ class EpisodeRunner:
                 continue
             next_check = session.sim_time + cfg.search_unseen_period_s
             self.thread.flush()
-            bar = max([tau, *(found.score for found, _ in possible)])
             pose = session.sense()
-            cand = self._fresh_candidate(encoded, t_start, bar, visited, looked)
+            cand = self._fresh_candidate(encoded, t_start, tau, visited, looked)
             if cand is None:
                 continue
             session.stop()

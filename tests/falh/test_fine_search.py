@@ -72,6 +72,17 @@ def test_lifting_erodes_limits_and_keeps_the_largest_cluster():
     assert len(largest_cluster(points[:3], 0.1, 5)) == 0
 
 
+def test_a_mask_that_erosion_empties_is_lifted_whole():
+    """A thin object (two pixels wide, like a plant's stem) has no pixel left after erosion."""
+    frame = two_objects()
+    mask = np.zeros((60, 80), bool)
+    mask[20:40, 15:17] = True  # inside the red object at 2 m
+    points = lift_mask(mask, frame, replace(LIFT, erode_px=1, cluster_min_points=1))
+    assert len(points) == 40 and np.allclose(points[:, 0], 2.0)
+    # the whole mask still has to make a cluster of cluster_min_points
+    assert len(lift_mask(mask, frame, replace(LIFT, erode_px=1, cluster_min_points=41))) == 0
+
+
 def _search(**kwargs):
     cfg = FalhConfig(perception=replace(TEST_DOUBLES_PERCEPTION, feature_dim=32), fine_search=FineSearchConfig(lift=LIFT, **kwargs))
     return FineSearch.from_config(cfg)

@@ -212,7 +212,7 @@ def test_falh_preset_override_replaces_each_scenarios_own(tmp_path, monkeypatch)
 def test_no_confident_match_searches_the_places_unseen_during_the_query():
     """Nothing green was seen on the exploration's two waypoints (the lemon and the spray bottle
     stand in the kitchen): the memory's candidates score nothing, so the robot explores again,
-    beyond the first map, and checks the first fresh view that scores above every possible goal."""
+    beyond the first map, and checks the fresh views that score above tau."""
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
