@@ -160,11 +160,14 @@ class LocalizerConfig:
     lambda_per_m: float = 0.05
     # K <= 8: exact Held-Karp (2^8 * 8^2 steps, well under a millisecond); beyond, heuristic.
     exact_max_k: int = 8
-    # "path": the ordering minimising J over complete orderings (where every score is counted
-    # once, so it is the shortest open path through the K candidates). "greedy": equation (4)
-    # one step at a time, the next stop minimising lambda*Dist - s, so a much better match is
-    # visited first unless it is far away; the runner re-plans after every candidate, so only
-    # the first stop of either plan is ever driven to.
+    # "greedy": equation (4) one step at a time, the next stop minimising lambda*Dist - s, so a
+    # much better match is visited first unless it is far away. "path": the ordering minimising
+    # J over complete orderings (every score is counted once, so it is the shortest open path
+    # through the K candidates). The runner re-plans after every candidate and drives to the
+    # first stop only, and under "path" that stop is the nearest of the top-K: each visit pulls
+    # the next weak cell along the way into the top-K, and the best cell can starve (session 12:
+    # three targets ranked first by the memory went unvisited after 8 candidates). "greedy" does
+    # reach them, but in closed loop it has not yet won more queries (session 13, docs/scenarios.md).
     visit_order: str = "path"
     # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
     # of one object and collapse into that candidate, so the K candidates are K objects (in the

@@ -242,3 +242,30 @@ def test_greedy_visit_order_goes_first_to_a_much_better_match_a_little_farther_a
     assert cost == pytest.approx(0.05 * 3 - 0.5 + 0.05 * 4 - 0.2)
     with pytest.raises(FalhError, match="visit_order"):
         LocalizerConfig(visit_order="best")
+
+
+def test_replanning_after_each_visit_starves_the_best_cell_under_the_shortest_path_order():
+    """The runner re-plans after every candidate and drives to the first stop only. Under the
+    shortest-path order the first stop is the nearest of the top-K, and each visit pulls in the
+    next weak cell along the way, so the best cell (6 m behind the robot) is never reached
+    (static/305: a tennis ball ranked first in memory, unvisited after 8 candidates). The greedy
+    step of equation (4) goes to it first: its score lead of ~0.5 outweighs 0.05 per metre."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    best = mem.insert(red[None], _cam(-6.0, 0.0), 0.0)
+    for i in range(1, 8):
+        mem.insert(_mix(red, blue, 0.4 - 0.02 * i), _cam(float(i), 0.0), float(i))  # s 0.52 .. 0.34
+    paper = _localizer(mem)
+
+    def first_visits(order, n):
+        loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
+                              LocalizerConfig(top_k=3, max_looks_per_object=0, visit_order=order))
+        pose, visited = Pose2D(0.0, 0.0, 0.0), []
+        for _ in range(n):
+            cand = loc.plan("red", pose, visited).candidates[0]
+            visited.append(cand.key)
+            pose = cand.pose
+        return visited
+
+    assert best not in first_visits("path", 6)
+    assert first_visits("greedy", 1) == [best]
