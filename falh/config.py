@@ -167,7 +167,8 @@ class LocalizerConfig:
     # first stop only, and under "path" that stop is the nearest of the top-K: each visit pulls
     # the next weak cell along the way into the top-K, and the best cell can starve (session 12:
     # three targets ranked first by the memory went unvisited after 8 candidates). "greedy" does
-    # reach them, but in closed loop it has not yet won more queries (session 13, docs/scenarios.md).
+    # reach them, but lost in closed loop: 13/30 against 18/30 on three flats (session 13,
+    # docs/scenarios.md).
     visit_order: str = "path"
     # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
     # of one object and collapse into that candidate, so the K candidates are K objects (in the
