@@ -72,7 +72,9 @@ class RunnerConfig:
     # When the memory's candidates give no confident match, explore again for up to this many
     # more checks: the places not seen during the query first (a moved object's new place is
     # where the memory's views are old), checking any cell that a fresh view scores above tau.
-    # 0 = off (the paper: the best of the candidates, or nothing).
+    # 0 = off (the paper: the best of the candidates, or nothing). Off because fresh views above
+    # tau are mostly distractors: 54 checks in 18 queries looked at the target once, and query
+    # time nearly doubled (session 13, docs/scenarios.md).
     search_unseen_checks: int = 0
     search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
