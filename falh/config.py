@@ -170,6 +170,10 @@ class LocalizerConfig:
     # reach them, but lost in closed loop: 13/30 against 18/30 on three flats (session 13,
     # docs/scenarios.md).
     visit_order: str = "path"
+    # > 0: a candidate that waited behind the first stop in this many plans of one query goes
+    # first (the best such one), so re-planning after each visit cannot starve the best cell
+    # under the "path" order while the nearest stops still come first. 0 = off.
+    max_waits: int = 0
     # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
     # of one object and collapse into that candidate, so the K candidates are K objects (in the
     # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps
@@ -198,6 +202,7 @@ class LocalizerConfig:
         _check(self.top_k >= 1, "localizer.top_k", "must be >= 1")
         _check(self.object_views >= 1, "localizer.object_views", "must be >= 1")
         _check(self.visit_order in VISIT_ORDERS, "localizer.visit_order", f"must be one of {', '.join(VISIT_ORDERS)}")
+        _check(self.max_waits >= 0, "localizer.max_waits", "must be >= 0 (0 = off)")
         _check(self.max_looks_per_object >= 0, "localizer.max_looks_per_object", "must be >= 0 (0 = no limit)")
         _check(math.isfinite(self.look_radius_m) and self.look_radius_m > 0, "localizer.look_radius_m", "must be > 0")
         _check(self.relook_margin is None or (math.isfinite(self.relook_margin) and self.relook_margin >= 0),
@@ -220,6 +225,10 @@ class LiftConfig:
     # and the wall behind it, larger than pixel spacing on the object up to a few metres.
     cluster_radius_m: float = 0.02
     cluster_min_points: int = 5
+    # When no cluster reaches cluster_min_points at cluster_radius_m (a far mask under depth
+    # noise), cluster again at this many noise sigmas (sigma = perception.depth_noise_k z^2 at
+    # the mask's median depth); 0 = never.
+    noise_cluster_sigmas: float = 1.0
     # 5000 points (the reference) are plenty for a centroid/AABB and keep clustering fast.
     max_points: int = 5000
     seed: int = 0
@@ -229,6 +238,8 @@ class LiftConfig:
         _check(self.erode_px >= 0, "lift.erode_px", "must be >= 0")
         _check(self.cluster_radius_m > 0, "lift.cluster_radius_m", "must be > 0")
         _check(self.cluster_min_points >= 1, "lift.cluster_min_points", "must be >= 1")
+        _check(math.isfinite(self.noise_cluster_sigmas) and self.noise_cluster_sigmas >= 0,
+               "lift.noise_cluster_sigmas", "must be >= 0")
         _check(self.max_points >= 1, "lift.max_points", "must be >= 1")
 
 

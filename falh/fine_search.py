@@ -100,27 +100,37 @@ def largest_cluster(points: np.ndarray, radius: float, min_points: int) -> np.nd
     return points[labels[inverse] == best]
 
 
-def lift_mask(mask: np.ndarray, frame: RGBDFrame, config: LiftConfig) -> np.ndarray:
+def lift_mask(mask: np.ndarray, frame: RGBDFrame, config: LiftConfig, depth_noise_k: float = 0.0) -> np.ndarray:
     """World-frame points of the accepted mask (possibly empty: no valid depth). When the
     eroded mask leaves no cluster, the whole mask is lifted: a thin or leafy object (a plant's
     leaves, whose edge pixels the camera voids) can lose every valid pixel to erosion, and its
-    edge-mixed depth is a better goal than none."""
+    edge-mixed depth is a better goal than none. depth_noise_k is the sensor's sigma = k z^2."""
     if config.erode_px > 0:
         kernel = np.ones((2 * config.erode_px + 1,) * 2, np.uint8)
         eroded = cv2.erode(mask.astype(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
-        points = _lift_pixels(eroded, frame, config)
+        points = _lift_pixels(eroded, frame, config, depth_noise_k)
         if len(points):
             return points
-    return _lift_pixels(mask, frame, config)
+    return _lift_pixels(mask, frame, config, depth_noise_k)
 
 
-def _lift_pixels(m: np.ndarray, frame: RGBDFrame, config: LiftConfig) -> np.ndarray:
+def _lift_pixels(m: np.ndarray, frame: RGBDFrame, config: LiftConfig, depth_noise_k: float) -> np.ndarray:
     cam = back_project(m, frame.depth, frame.K, config.depth_min_m, config.depth_max_m)
     if len(cam) > config.max_points:
         keep = np.sort(np.random.default_rng(config.seed).choice(len(cam), config.max_points, replace=False))
         cam = cam[keep]
     world = transform_points(frame.T_world_cam, cam)
-    return largest_cluster(world, config.cluster_radius_m, config.cluster_min_points)
+    points = largest_cluster(world, config.cluster_radius_m, config.cluster_min_points)
+    if len(points) or not len(world):
+        return points
+    # Far away, the depth noise scatters one surface over more than a cluster radius along the
+    # ray and no cluster reaches cluster_min_points (dynamic/203: a plant 6.4 m away scored
+    # 0.71 on 92 valid pixels, sigma 0.41 m, and was dropped as depth-less). Link at the noise
+    # scale instead: at that range the sensor cannot separate surfaces nearer than that anyway.
+    noise_radius = config.noise_cluster_sigmas * depth_noise_k * float(np.median(cam[:, 2])) ** 2
+    if noise_radius <= config.cluster_radius_m:
+        return points
+    return largest_cluster(world, noise_radius, config.cluster_min_points)
 
 
 def make_goal(points: np.ndarray, score: float, mask: np.ndarray) -> Goal3D:
@@ -134,6 +144,7 @@ class FineSearch:
         self.detector = detector
         self.text_encoder = text_encoder
         self.config = config
+        self._noise_k = pipeline.config.depth_noise_k  # the sensor the pipeline was set up for
 
     @classmethod
     def from_config(cls, config: FalhConfig, pipeline: PerceptionPipeline | None = None) -> "FineSearch":
@@ -172,7 +183,7 @@ class FineSearch:
         is_text = encoded.query.is_text
         if score < (self.config.tau if is_text else self.config.tau_image):
             return FineResult(False, REASON_BELOW_TAU, score, path, masks[best], None)
-        points = lift_mask(masks[best], frame, self.config.lift)
+        points = lift_mask(masks[best], frame, self.config.lift, self._noise_k)
         goal = make_goal(points, score, masks[best]) if len(points) else None
         return self._decide(is_text, score, path, masks[best], goal)
 
@@ -188,7 +199,7 @@ class FineSearch:
                 continue
             sims = features @ encoded.vector
             for i in np.argsort(-sims, kind="stable")[:max_masks]:
-                points = lift_mask(masks[i], frame, self.config.lift)
+                points = lift_mask(masks[i], frame, self.config.lift, self._noise_k)
                 if len(points) == 0:
                     continue
                 goal = make_goal(points, float(sims[i]), masks[i])
@@ -215,7 +226,7 @@ class FineSearch:
                 if len(close):
                     sims = features[close] @ encoded.vector
                     i = int(close[int(np.argmax(sims))])
-                    lifted = lift_mask(masks[i], frame, self.config.lift)
+                    lifted = lift_mask(masks[i], frame, self.config.lift, self._noise_k)
                     goal = make_goal(lifted, float(sims.max()), masks[i]) if len(lifted) else None
                     return self._decide(encoded.query.is_text, float(sims.max()), path, masks[i], goal)
             if path == PATH_PROMPT_FREE:

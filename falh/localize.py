@@ -15,7 +15,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from dataclasses import dataclass
-from typing import Callable, Iterable, Sequence
+from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -221,14 +221,21 @@ def heuristic_order(C0: np.ndarray, C: np.ndarray) -> list[int]:
 
 def solve_visit_order(start: Pose2D, poses: Sequence[Pose2D], scores: Sequence[float], lam: float,
                       distance: Distance = euclidean, exact_max_k: int = 8,
-                      visit_order: str = "path") -> tuple[list[int], float, str]:
+                      visit_order: str = "path", first: int | None = None) -> tuple[list[int], float, str]:
     """(order, J, method): exact for K <= exact_max_k, greedy + local search beyond; with
-    visit_order "greedy", plain greedy steps of equation (4)."""
+    visit_order "greedy", plain greedy steps of equation (4). `first` forces the first stop
+    (the rest in the best order after it)."""
     if len(poses) != len(scores):
         raise FalhError(f"visit order: {len(poses)} poses but {len(scores)} scores")
     if not poses:
         return [], 0.0, "empty"
     C0, C = step_costs(start, poses, scores, lam, distance)
+    if first is not None:
+        if not 0 <= first < len(poses):
+            raise FalhError(f"visit order: forced first stop {first} of {len(poses)} candidates")
+        forced = np.full_like(C0, np.inf)
+        forced[first] = C0[first]
+        C0 = forced  # every ordering that starts elsewhere costs infinity
     if visit_order == "greedy":
         order, method = greedy_order(C0, C), "greedy"
     elif len(poses) <= exact_max_k:
@@ -343,18 +350,32 @@ class CoarseLocalizer:
 
     def plan(self, query: QueryLike, robot_pose: Pose2D, visited: Iterable[CellKey] = (),
              checked_xyz: Sequence[np.ndarray] = (), looked_xyz: Sequence[np.ndarray] = (),
-             looked_scores: Sequence[float] = ()) -> VisitPlan:
+             looked_scores: Sequence[float] = (), waits: Mapping[CellKey, int] | None = None) -> VisitPlan:
         """Candidates in the order minimising equation (4) from `robot_pose`, skipping visited
         cells, objects near the world points in checked_xyz (already verified or rejected) and,
         with max_looks_per_object, objects looked at that often (one entry of looked_xyz a look,
-        looked_scores the s_i of the cell it was looked from, needed with relook_margin)."""
+        looked_scores the s_i of the cell it was looked from, needed with relook_margin).
+        `waits` counts, per cell, the earlier plans of this query that listed it but not first
+        (see passed_over); with max_waits, the best cell that waited that often goes first."""
         snap = self.source.snapshot()
         ranked = self._ranked(snap, query, visited, checked_xyz, looked_xyz, looked_scores)
+        first = None
+        if self.config.max_waits > 0 and waits:
+            overdue = [i for i, c in enumerate(ranked) if waits.get(c.key, 0) >= self.config.max_waits]
+            first = min(overdue, key=lambda i: (-ranked[i].score, ranked[i].key)) if overdue else None
         order, cost, method = solve_visit_order(
             robot_pose, [c.pose for c in ranked], [c.score for c in ranked],
-            self.config.lambda_per_m, self.distance, self.config.exact_max_k, self.config.visit_order,
+            self.config.lambda_per_m, self.distance, self.config.exact_max_k, self.config.visit_order, first,
         )
-        return VisitPlan(tuple(ranked[i] for i in order), cost, method, snap.version)
+        return VisitPlan(tuple(ranked[i] for i in order), cost, method if first is None else f"{method}, overdue first",
+                         snap.version)
+
+
+def passed_over(plan: VisitPlan, waits: dict[CellKey, int]) -> None:
+    """Count the plan's candidates that wait behind its first stop (the runner visits only the
+    first, then plans again)."""
+    for c in plan.candidates[1:]:
+        waits[c.key] = waits.get(c.key, 0) + 1
 
 
 def _known(point: np.ndarray) -> np.ndarray | None:

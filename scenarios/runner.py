@@ -22,7 +22,7 @@ from falh.config import preset as falh_preset
 from falh.fine_search import FineResult, FineSearch
 from falh.frames import RGBDFrame
 from falh.geometry import Pose2D as FalhPose2D
-from falh.localize import Candidate, CoarseLocalizer, Query
+from falh.localize import Candidate, CoarseLocalizer, Query, passed_over
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
@@ -314,6 +314,7 @@ class EpisodeRunner:
         looked: list[np.ndarray] = []  # each looked-at candidate's object point, once per look
         self._looked_scores: list[float] = []  # the coarse score of the cell each look was taken from
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
+        waits: dict = {}  # per cell, the plans that listed it behind their first stop
         verified: list = []  # (fine result, its visit record, memory score): objects confirmed from close by
         unconfirmed: list = []  # the same for objects seen above tau but not confirmed: a last resort
         possible: list = []  # (accepted fine result, its visit record): view-path goals to choose from
@@ -324,7 +325,8 @@ class EpisodeRunner:
             self.thread.flush()
             pose = session.sense()
             plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
-                                       self._looked_scores)
+                                       self._looked_scores, waits)
+            passed_over(plan, waits)
             self._log_plan(encoded, plan)
             if verified and (not plan.candidates or max(v[2] for v in verified) >= max(c.score for c in plan.candidates)):
                 reason = "verified the best remaining object"

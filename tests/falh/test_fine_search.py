@@ -83,6 +83,24 @@ def test_a_mask_that_erosion_empties_is_lifted_whole():
     assert len(lift_mask(mask, frame, replace(LIFT, erode_px=1, cluster_min_points=41))) == 0
 
 
+def test_a_far_mask_under_depth_noise_is_clustered_at_the_noise_scale():
+    """A 10x10-px patch 6 m away under the D435i's noise (sigma = k z^2 = 0.36 m): its points
+    scatter along the ray so no 2 cm cluster holds 5 of them; with the sensor's k it is lifted,
+    at the patch."""
+    K = intrinsics()
+    depth = np.full((60, 80), np.nan, np.float32)
+    rng = np.random.default_rng(0)
+    depth[25:35, 35:45] = 6.0 + rng.normal(0.0, 0.01 * 36, (10, 10))
+    frame = RGBDFrame(np.zeros((60, 80, 3), np.uint8), depth, K, np.eye(4), 0.0)
+    mask = np.isfinite(depth)
+    lift = LiftConfig(erode_px=0)
+    assert len(lift_mask(mask, frame, lift)) == 0  # no noise model: depth-less, as before
+    points = lift_mask(mask, frame, lift, depth_noise_k=0.01)
+    assert len(points) >= lift.cluster_min_points
+    assert np.median(points[:, 2]) == pytest.approx(6.0, abs=0.3)
+    assert len(lift_mask(mask, frame, replace(lift, noise_cluster_sigmas=0.0), depth_noise_k=0.01)) == 0
+
+
 def _search(**kwargs):
     cfg = FalhConfig(perception=replace(TEST_DOUBLES_PERCEPTION, feature_dim=32), fine_search=FineSearchConfig(lift=LIFT, **kwargs))
     return FineSearch.from_config(cfg)

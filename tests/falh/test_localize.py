@@ -10,7 +10,8 @@ from falh.config import TEST_DOUBLES_PERCEPTION, LocalizerConfig, MemoryConfig
 from falh.errors import FalhError
 from falh.geometry import Pose2D, camera_pose_from_ground
 from falh.localize import (
-    CoarseLocalizer, Query, greedy_order, held_karp, improve_order, order_cost, solve_visit_order, step_costs,
+    CoarseLocalizer, Query, greedy_order, held_karp, improve_order, order_cost, passed_over, solve_visit_order,
+    step_costs,
 )
 from falh.memory import Memory
 from falh.perception import IMAGE_ENCODERS, TEXT_ENCODERS
@@ -269,3 +270,37 @@ def test_replanning_after_each_visit_starves_the_best_cell_under_the_shortest_pa
 
     assert best not in first_visits("path", 6)
     assert first_visits("greedy", 1) == [best]
+
+
+def test_a_cell_that_waited_max_waits_plans_goes_first_and_the_nearest_stops_still_lead():
+    """The starvation case above with max_waits 2: the first two visits follow the shortest
+    path, then the best cell, which waited behind both, goes first."""
+    mem = Memory(MemoryConfig(), 16)
+    red, blue = _colour("red"), _colour("blue")
+    best = mem.insert(red[None], _cam(-6.0, 0.0), 0.0)
+    near = [mem.insert(_mix(red, blue, 0.4 - 0.02 * i), _cam(float(i), 0.0), float(i)) for i in range(1, 8)]
+    paper = _localizer(mem)
+    loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
+                          LocalizerConfig(top_k=3, max_looks_per_object=0, visit_order="path", max_waits=2))
+    pose, visited, waits, methods = Pose2D(0.0, 0.0, 0.0), [], {}, []
+    for _ in range(3):
+        plan = loc.plan("red", pose, visited, waits=waits)
+        passed_over(plan, waits)
+        visited.append(plan.candidates[0].key)
+        methods.append(plan.method)
+        pose = plan.candidates[0].pose
+    assert set(visited[:2]) <= set(near)  # the nearest stops first, as without max_waits
+    assert visited[2] == best and methods[2].endswith("overdue first")
+    assert waits[best] == 2
+
+
+def test_a_forced_first_stop_orders_the_rest_optimally_after_it():
+    start = Pose2D(0.0, 0.0, 0.0)
+    poses = [Pose2D(float(x), 0.0, 0.0) for x in (1.0, 2.0, -3.0, 4.0)]
+    scores = [0.3, 0.3, 0.3, 0.3]
+    for k_exact in (8, 1):  # Held-Karp and the heuristic
+        order, cost, _ = solve_visit_order(start, poses, scores, 0.05, exact_max_k=k_exact, first=2)
+        assert order == [2, 0, 1, 3]
+        assert np.isfinite(cost)
+    with pytest.raises(FalhError, match="forced first stop 4"):
+        solve_visit_order(start, poses, scores, 0.05, first=4)
