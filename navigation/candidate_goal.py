@@ -35,6 +35,23 @@ class CandidateGoal:
     reason: str = ""
 
 
+def closer_camera_pose(camera_pose, target_xy, within_m: float, stand_off_m: float) -> Pose2D:
+    """Where to look at target_xy from when the candidate's camera saw it from farther than
+    within_m: stand_off_m short of it on the line from the camera, facing it (a far view's
+    mask is small and noisy, and the next frame from there often loses it). Nearer views are
+    kept as they are."""
+    cam = as_pose(camera_pose, "camera_pose")
+    target = np.asarray(target_xy, dtype=float).ravel()[:2]
+    if not 0 < stand_off_m < within_m:
+        raise NavigationError(f"closer view needs 0 < stand_off_m < within_m, got {stand_off_m} and {within_m}")
+    offset = target - cam.xy
+    d = float(np.hypot(*offset))
+    if d <= within_m:
+        return cam
+    xy = target - stand_off_m * offset / d
+    return Pose2D(float(xy[0]), float(xy[1]), math.atan2(offset[1], offset[0]))
+
+
 def line_of_sight(grid: CostGrid, from_xy, to_xy, ignore_near_target_m: float) -> bool:
     """No occupied cell on the segment, except right at the target (the object's own support)."""
     a, b = np.asarray(from_xy, dtype=float), np.asarray(to_xy, dtype=float)

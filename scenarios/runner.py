@@ -26,7 +26,7 @@ from falh.localize import Candidate, CoarseLocalizer, Query, passed_over
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
-from navigation.candidate_goal import CandidateGoalConfig, candidate_goal, nearest_reachable_pose
+from navigation.candidate_goal import CandidateGoalConfig, candidate_goal, closer_camera_pose, nearest_reachable_pose
 from navigation.errors import NavigationError
 from navigation.exploration import EXPLORERS, CameraCoverageConfig, CameraCoverageExplorer, ExplorationSession
 from navigation.types import Pose2D
@@ -54,6 +54,13 @@ class RunnerConfig:
     keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
     look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
+    # A candidate whose object point lies farther than look_within_m from the camera that stored
+    # it is looked at from look_from_m (or farther, for the camera to see a low object), facing
+    # it. 0 = off: look from the stored pose (the paper). Why: in sessions 12-13, looks at the
+    # target from its stored view gave an on-target goal 111 times in 121 from under 3 m, 32 in
+    # 53 from farther.
+    look_within_m: float = 0.0
+    look_from_m: float = 1.5
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
@@ -102,6 +109,9 @@ class RunnerConfig:
     view_margin_deg: float = 5.0  # the object stands this far above the image's lower edge
 
     def __post_init__(self) -> None:
+        if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
+            raise ScenarioError(f"runner.look_from_m: need 0 < look_from_m < look_within_m, got {self.look_from_m} "
+                                f"and {self.look_within_m}")
         if self.candidate_check not in CANDIDATE_CHECKS:
             raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
         if self.goal_rank not in GOAL_RANKS:
@@ -428,7 +438,7 @@ class EpisodeRunner:
         """The paper's check of one candidate cell: drive to a reachable pose that sees it, look
         around, keep a view above tau as a possible goal. Returns "timeout" when the drive ran out
         of time, else "done"; visit["status"] says what happened."""
-        goal = self._reachable_view(cand, pose)
+        goal = self._reachable_view(cand, pose, visit)
         if goal is None:
             visit["status"] = "no reachable pose sees the candidate"
             return "done"
@@ -601,10 +611,30 @@ class EpisodeRunner:
             last = self._last_falh_frame = (frame, _rgbd(frame))
         return last[1]
 
-    def _reachable_view(self, cand, robot: Pose2D) -> Pose2D | None:
-        grid = self.session.nav.map.cost_grid()
+    def _reachable_view(self, cand, robot: Pose2D, visit: dict) -> Pose2D | None:
+        """A reachable pose that sees the candidate: its stored camera pose or the nearest free one
+        (candidate_goal); with look_within_m, nearer an object the stored view saw from far away
+        (visit["view"] says which, and why not nearer)."""
+        grid = self.session.nav.cost_grid()
+        camera = Pose2D(cand.pose.x, cand.pose.y, cand.pose.yaw)
+        xyz = cand.object_xyz
+        if xyz is not None and self.config.look_within_m > 0:
+            stand_off = max(self.config.look_from_m, self._view_distance(float(xyz[2])))
+            closer = closer_camera_pose(camera, xyz[:2], max(self.config.look_within_m, stand_off + 0.5), stand_off)
+            if closer is not camera:
+                cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2)
+                try:
+                    goal = candidate_goal(grid, closer, robot, look_at_xy=xyz[:2], config=cfg)
+                except NavigationError as exc:
+                    goal = None
+                    visit["view"] = f"stored (closer: {exc})"
+                if goal is not None and goal.pose is not None:
+                    visit["view"] = "closer"
+                    return goal.pose
+                if goal is not None:
+                    visit["view"] = f"stored (closer: {goal.reason})"
         try:
-            goal = candidate_goal(grid, Pose2D(cand.pose.x, cand.pose.y, cand.pose.yaw), robot)
+            goal = candidate_goal(grid, camera, robot)
         except NavigationError:
             return None
         return goal.pose

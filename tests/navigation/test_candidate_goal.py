@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from navigation.candidate_goal import candidate_goal
+from navigation.candidate_goal import candidate_goal, closer_camera_pose
 from navigation.errors import NavigationError
 from navigation.types import Pose2D
 from tests.navigation.synthetic import World
@@ -52,3 +52,14 @@ def test_nearest_reachable_pose_stops_as_near_as_the_robots_free_space_allows():
     assert pose.yaw == pytest.approx(math.atan2(target[1] - pose.y, target[0] - pose.x))
     # every free cell of the robot's side lies beyond min_distance: none
     assert nearest_reachable_pose(grid, (0.6, 0.6), target, min_distance_m=50.0) is None
+
+
+def test_a_far_view_moves_to_the_stand_off_distance_facing_the_target_and_a_near_one_stays():
+    cam = Pose2D(0.0, 0.0, 0.3)
+    closer = closer_camera_pose(cam, (-3.0, -4.0), within_m=2.5, stand_off_m=1.5)  # 5 m away
+    assert math.hypot(closer.x + 3.0, closer.y + 4.0) == pytest.approx(1.5)
+    assert (closer.x, closer.y) == pytest.approx((-0.6 * 3.5, -0.8 * 3.5))  # on the line of sight
+    assert closer.yaw == pytest.approx(math.atan2(-4.0, -3.0))
+    assert closer_camera_pose(cam, (1.0, 2.0), within_m=2.5, stand_off_m=1.5) is cam  # 2.24 m: kept
+    with pytest.raises(NavigationError, match="stand_off_m < within_m"):
+        closer_camera_pose(cam, (9.0, 0.0), within_m=1.0, stand_off_m=1.5)

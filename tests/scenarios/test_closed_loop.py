@@ -140,6 +140,21 @@ def test_object_candidates_are_approached_and_confirmed(monkeypatch):
         runner_module.RunnerConfig(goal_rank="best")
 
 
+def test_far_candidates_are_looked_at_from_closer():
+    """look_within_m: a candidate whose object the memory saw from farther away is looked at from
+    look_from_m (or from where the camera sees a low object), facing it; visits say which."""
+    from scenarios import runner as runner_module
+
+    spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
+    config = runner_module.RunnerConfig(look_within_m=0.8, look_from_m=0.6)
+    (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), config).run().records
+    views = [v["view"] for v in rec["visits"] if "view" in v]
+    assert "closer" in views, rec["visits"]
+    assert all(v == "closer" or v.startswith("stored (closer: ") for v in views)
+    with pytest.raises(ScenarioError, match="look_from_m"):
+        runner_module.RunnerConfig(look_within_m=1.0, look_from_m=1.5)
+
+
 def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch):
     """goal_rank="memory": each possible goal gets the memory's best score for a mask near it."""
     import dataclasses
