@@ -168,12 +168,14 @@ class LocalizerConfig:
     # the next weak cell along the way into the top-K, and the best cell can starve (session 12:
     # three targets ranked first by the memory went unvisited after 8 candidates). "greedy" does
     # reach them, but lost in closed loop: 13/30 against 18/30 on three flats (session 13,
-    # docs/scenarios.md).
+    # docs/scenarios.md); max_waits below keeps "path" and bounds the wait instead.
     visit_order: str = "path"
     # > 0: a candidate that waited behind the first stop in this many plans of one query goes
     # first (the best such one), so re-planning after each visit cannot starve the best cell
-    # under the "path" order while the nearest stops still come first. 0 = off.
-    max_waits: int = 0
+    # under the "path" order while the nearest stops still come first. 0 = off. With the
+    # runner's look_within_m, 20/30 against 18/30 on static/303, static/305 and dynamic/203
+    # (session 14, docs/scenarios.md).
+    max_waits: int = 2
     # > 0: cells whose best-matching masks lie within this distance of a better cell's are views
     # of one object and collapse into that candidate, so the K candidates are K objects (in the
     # static suite's memories the top-5 cells held ~2 distinct objects). 0, the default, keeps

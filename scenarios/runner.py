@@ -59,7 +59,7 @@ class RunnerConfig:
     # it. 0 = off: look from the stored pose (the paper). Why: in sessions 12-13, looks at the
     # target from its stored view gave an on-target goal 111 times in 121 from under 3 m, 32 in
     # 53 from farther.
-    look_within_m: float = 0.0
+    look_within_m: float = 2.5
     look_from_m: float = 1.5
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the

@@ -260,7 +260,7 @@ def test_replanning_after_each_visit_starves_the_best_cell_under_the_shortest_pa
 
     def first_visits(order, n):
         loc = CoarseLocalizer(mem, paper.image_encoder, paper.text_encoder,
-                              LocalizerConfig(top_k=3, max_looks_per_object=0, visit_order=order))
+                              LocalizerConfig(top_k=3, max_looks_per_object=0, visit_order=order, max_waits=0))
         pose, visited = Pose2D(0.0, 0.0, 0.0), []
         for _ in range(n):
             cand = loc.plan("red", pose, visited).candidates[0]
