@@ -231,7 +231,9 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
-    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4)
+    # Looks from the stored poses (look_within_m 0): the closer look's poses on this tiny map are
+    # not what this test is about, and may leave a first candidate unreached.
+    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0)
     (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
     first, searched = rec["visits"][:2], rec["visits"][2:]
     assert all("search" not in v and v["fine_score"] == pytest.approx(0.0, abs=0.01) for v in first), rec["visits"]
