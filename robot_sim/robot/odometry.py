@@ -146,6 +146,22 @@ class LocalMapMatcher:
         self._map_normals = normals * np.where(facing < 0, -1.0, 1.0)[:, None]
         self._tree = cKDTree(self._map_pts) if good.sum() > k else None
 
+    def fit_residual(self, points_base: np.ndarray, pose: np.ndarray, cap_m: float) -> float:
+        """Mean point-to-line distance of a scan placed at `pose`, each point's capped at cap_m
+        (a point with no visible map surface within cap_m counts as cap_m): how well that pose
+        explains the scan, comparable between two poses of the same scan."""
+        if self._tree is None or len(points_base) == 0:
+            raise SimError("fit_residual needs a map and a non-empty scan")
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
+        dist, idx = self._tree.query(world, k=1, distance_upper_bound=cap_m)
+        ok = np.isfinite(dist)
+        safe = np.where(ok, idx, 0)
+        ok &= np.einsum("ij,ij->i", self._map_normals[safe], pose[:2] - self._map_pts[safe]) > 0
+        r = np.full(len(points_base), cap_m)
+        r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[safe[ok]], world[ok] - self._map_pts[safe[ok]])), cap_m)
+        return float(np.mean(r))
+
     def match(self, points_base: np.ndarray, initial: np.ndarray) -> MatchResult | None:
         """None when too few correspondences support a pose (the caller counts that)."""
         cfg = self.cfg
@@ -212,10 +228,19 @@ class LidarOdometryConfig:
     # within recovery_slack_m of that path. Without this test, registrations that sat 0.6 m off
     # in x whatever the robot did (turning in place, driving across) replaced a correct estimate
     # in dynamic/201 (docs/scenarios.md, "A false odometry recovery").
+    # Nor can that test tell slip from aliasing along the path: in the corridor of static/303,
+    # registrations 0.2-0.36 m from a prediction that was right to 3 cm, each with sigma 0.03 m,
+    # passed it and put the estimate 0.57 m off. There the scan fitted the map about as well at
+    # the prediction as at the registration (mean capped residual 0.053 against 0.049 m); in the
+    # slip against a low block, 0.05 against 0.016 m. A recovering registration must explain the
+    # scan recovery_min_fit_ratio times better than the prediction does (residuals capped at
+    # recovery_fit_cap_m).
     recovery_after_gated: int = 5
     recovery_max_sigma_m: float = 0.05
     recovery_max_rms_m: float = 0.05
     recovery_slack_m: float = 0.15
+    recovery_min_fit_ratio: float = 1.5
+    recovery_fit_cap_m: float = 0.1
     matcher: ScanMatcherConfig = field(default_factory=ScanMatcherConfig)
 
 
@@ -323,7 +348,7 @@ class LidarOdometry:
         if float(innovation @ np.linalg.solve(S, innovation)) > self.cfg.gate_chi2:
             self.stats.gated_out += 1
             self._gated_in_a_row += 1
-            if not self._recover(result):
+            if not self._recover(result, points_base):
                 return False
         else:
             self._gated_in_a_row = 0
@@ -340,7 +365,7 @@ class LidarOdometry:
     def _restart_path(self) -> None:
         self._path_since_update = [(float(self.ekf.x[0]), float(self.ekf.x[1]))]
 
-    def _recover(self, result: MatchResult) -> bool:
+    def _recover(self, result: MatchResult, points_base: np.ndarray) -> bool:
         """After persistent gating, take a well-constrained registration as the pose (see
         LidarOdometryConfig.recovery_after_gated); True when it did."""
         cfg = self.cfg
@@ -350,6 +375,10 @@ class LidarOdometry:
         if sigma_xy > cfg.recovery_max_sigma_m or result.rms_residual > cfg.recovery_max_rms_m:
             return False
         if _distance_to_polyline(result.pose[:2], np.array(self._path_since_update)) > cfg.recovery_slack_m:
+            return False
+        at_prediction = self.matcher.fit_residual(points_base, self.ekf.x[:3], cfg.recovery_fit_cap_m)
+        at_registration = self.matcher.fit_residual(points_base, result.pose, cfg.recovery_fit_cap_m)
+        if at_prediction < cfg.recovery_min_fit_ratio * at_registration:
             return False
         self.ekf.x[:3] = result.pose
         self.ekf.x[2] = wrap_angle(self.ekf.x[2])

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from robot_sim.robot import frames
-from robot_sim.robot.odometry import (LidarOdometry, LidarOdometryConfig, LocalMapMatcher, ScanMatcherConfig,
-                                      WheelModel)
+from robot_sim.robot.odometry import (LidarOdometry, LidarOdometryConfig, LocalMapMatcher, MatchResult,
+                                      ScanMatcherConfig, WheelModel)
 from robot_sim.robot.rig import Rig, RigConfig
 from tests.robot.fixture_world import add_box, build_fixture_world
 
@@ -157,6 +157,60 @@ def test_recovery_takes_only_registrations_on_the_dead_reckoned_path(motion):
         assert odo.stats.recoveries > 0 and error < 0.05
     else:
         assert odo.stats.recoveries == 0 and error < 0.05
+
+
+def _corridor_points(pose, rng, n=360, noise=0.005, max_range=3.0):
+    """Synthetic scan of a long corridor (walls at y = +-0.8 m) with a 0.1 m post on each wall
+    every 0.3 m: seen from anywhere, it looks the same 0.3 m further along."""
+    x0, y0, th = pose
+    pts = []
+    for a in np.arange(n) * 2 * math.pi / n:
+        d = np.array([math.cos(a + th), math.sin(a + th)])
+        best = np.inf
+        for wall, face in ((0.8, 0.75), (-0.8, -0.75)):
+            for y_hit in (wall, face):
+                if abs(d[1]) > 1e-9:
+                    t = (y_hit - y0) / d[1]
+                    if t > 0:
+                        x_hit = x0 + t * d[0]
+                        on_post = (x_hit % 0.3) < 0.1
+                        if (y_hit == face) == on_post:
+                            best = min(best, t)
+        if best < max_range:
+            r = best + rng.normal(0, noise)
+            pts.append((r * math.cos(a), r * math.sin(a)))
+    return np.array(pts)
+
+
+@pytest.mark.parametrize("place", ["corridor", "room"])
+def test_recovery_refuses_a_registration_that_fits_no_better_than_the_prediction(place):
+    """Aliasing, not slip: in a corridor that repeats itself every 0.3 m, a registration one
+    period behind a right prediction passes the sigma, rms and path tests (static/303 lost its
+    pose to such registrations), but the scan fits the map as well at the prediction: no recovery.
+    In a room the same registration, at the truth after slip, fits clearly better: recovery."""
+    rng = np.random.default_rng(2)
+    scan_at = _corridor_points if place == "corridor" else _room_points
+    odo = LidarOdometry(LidarOdometryConfig(), MODEL)
+    odo.update_scan(scan_at((0, 0, 0), rng))
+    wheel = 0.05 / MODEL.wheel_radius
+    for _ in range(6):                                   # the wheels report 0.3 m along x
+        odo.predict(wheel, wheel, 0.0, 0.1)
+    # The corridor robot drove the 0.3 m; the room robot's wheels slipped and it stayed at x = 0.
+    truth = (0.3, 0.0, 0.0) if place == "corridor" else (0.0, 0.0, 0.0)
+    registration = MatchResult(np.zeros(3), np.diag([0.02 ** 2, 0.02 ** 2, 1e-4]), 300, 0.01, 5)
+    odo.matcher.match = lambda points, initial: registration     # what the scan matcher returned
+    for _ in range(odo.cfg.recovery_after_gated):
+        odo.update_scan(scan_at(truth, rng))
+    assert odo.stats.gated_out == odo.cfg.recovery_after_gated
+    scan = scan_at(truth, rng)
+    at_prediction = odo.matcher.fit_residual(scan, np.array([0.3, 0, 0]), odo.cfg.recovery_fit_cap_m)
+    at_registration = odo.matcher.fit_residual(scan, np.zeros(3), odo.cfg.recovery_fit_cap_m)
+    if place == "corridor":
+        assert odo.stats.recoveries == 0 and abs(odo.pose[0] - 0.3) < 0.03
+        assert at_prediction < 1.2 * at_registration
+    else:
+        assert odo.stats.recoveries == 1 and abs(odo.pose[0]) < 1e-9
+        assert at_prediction > 2.0 * at_registration
 
 
 @pytest.mark.parametrize("recovery_after_gated", [0, 5])
