@@ -224,3 +224,50 @@ def test_a_noisy_wall_is_found_as_a_plane_when_the_sensor_noise_is_known():
 def test_depth_noise_must_be_a_non_negative_number():
     with pytest.raises(FalhError, match="perception.depth_noise_k"):
         dataclasses.replace(EMBEDDED_PERCEPTION, depth_noise_k=-0.01)
+
+
+def _best_cover(result, truth: np.ndarray) -> float:
+    return max(((m & truth).sum() / truth.sum() for m in result.masks), default=0.0)
+
+
+def test_a_thin_object_lying_on_a_clean_floor_is_not_taken_into_it(pipeline):
+    """A remote-like slab 1.2 cm high on a floor, clean depth: the floor plane keeps its own
+    height within 1 cm, so the slab stays out of it and has a mask."""
+    h, w, K, T, rgb, depth = _floor_from_above(fx=120.0)
+    depth[100:112, 150:200] = 1.0 - 0.012
+    rgb[100:112, 150:200] = (60, 60, 60)
+    truth = np.zeros((h, w), bool)
+    truth[100:112, 150:200] = True
+    assert _best_cover(pipeline(RGBDFrame(rgb, depth, K, T, 0.0)), truth) >= 0.5
+
+
+def test_a_cushion_lying_flat_is_a_plane_and_a_mask(pipeline):
+    """A 0.4 x 0.4 m top 12 cm above the floor is large enough to be a plane; it measures like
+    an object, so it is also proposed as a mask."""
+    from falh.models.geometric import GEOMETRY
+
+    h, w, K, T, rgb, depth = _floor_from_above(fx=120.0)
+    top = np.zeros((h, w), bool)
+    top[80:140, 160:220] = True                      # ~0.44 m at 0.88 m
+    depth[top] = 0.88
+    rgb[top] = (200, 40, 40)
+    frame = RGBDFrame(rgb, depth, K, T, 0.0)
+    result = pipeline(frame)
+    geometry = GEOMETRY.get(pipeline.prepared(frame), EMBEDDED_PERCEPTION.min_mask_area_px)
+    assert geometry.plane[top].mean() > 0.8 and (geometry.plane_parts[top] > 0).mean() > 0.8  # less its rim
+    assert _best_cover(result, top) >= 0.8
+    assert not (geometry.plane_parts[~top] > 0).any()   # the floor is no object
+
+
+def test_holes_at_the_masks_depth_are_filled_and_holes_that_show_the_background_are_not():
+    from falh.models.geometric import fill_coplanar_holes
+
+    depth = np.full((40, 40), 3.0, np.float32)
+    ring = np.zeros((40, 40), bool)
+    ring[10:30, 10:30] = True
+    ring[15:25, 15:25] = False
+    depth[10:30, 10:30] = 1.0                        # a screen in its bezel, both at 1 m
+    filled = fill_coplanar_holes(ring, depth)
+    assert filled[15:25, 15:25].all() and filled.sum() == 400
+    depth[15:25, 15:25] = 3.0                        # a mug's handle: the wall shows through
+    assert (fill_coplanar_holes(ring, depth) == ring).all()
