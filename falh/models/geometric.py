@@ -310,7 +310,7 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
             if z0 > RAISED_PLANE_M:
                 raised |= on
             if PLANE_PARTS and not grow and z0 > PART_MIN_HEIGHT_M:
-                _add_object_sized_parts(parts, on, world, whole=False)
+                _add_object_sized_parts(parts, on, world, pixel_area, whole=False)
     vertical = ok & (np.abs(n[..., 2]) < VERTICAL_SIN)
     # Pixels without a normal are NaN; they are never `vertical`, so any bin will do for them.
     azimuth = np.nan_to_num(np.arctan2(n[..., 1], n[..., 0]))
@@ -329,7 +329,7 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
                     on = _grow_plane(on, ok & (np.abs(offsets - d0) < tol_v) & (np.abs(n[..., 2]) < PLANE_GROW_MAX_NZ), lab)
                 plane |= on
                 if PLANE_PARTS and not grow:
-                    _add_object_sized_parts(parts, on, world, whole=True)
+                    _add_object_sized_parts(parts, on, world, pixel_area, whole=True)
     return plane, raised, parts
 
 
@@ -343,20 +343,25 @@ def _extent(points: np.ndarray) -> float:
     return float(np.linalg.norm(hi - lo))
 
 
-def _add_object_sized_parts(parts: np.ndarray, on: np.ndarray, world: np.ndarray, whole: bool) -> None:
+def _add_object_sized_parts(parts: np.ndarray, on: np.ndarray, world: np.ndarray, pixel_area: np.ndarray,
+                            whole: bool) -> None:
     """Label the connected parts of a plane that measure like an object: a laptop lid, a
     cushion lying flat, the top of a basket. They stay planes (what stands on them is still cut
     off), and are also proposed as masks. `whole`: the plane as a whole must be object-sized
     (a wall seen in small pieces between furniture is not)."""
-    if not on.any():
+    if not on.any() or (whole and _extent(world[on]) >= OBJECT_MAX_EXTENT_M):
         return
-    if whole and _extent(world[on]) >= OBJECT_MAX_EXTENT_M:
-        return
-    count, labels = cv2.connectedComponents(on.astype(np.uint8), connectivity=4)
-    for label in range(1, count):
-        part = labels == label
-        if whole or _extent(world[part]) < OBJECT_MAX_EXTENT_M:
-            parts[part] = parts.max() + 1
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(on.astype(np.uint8), connectivity=4)
+    # A flat part spanning under OBJECT_MAX_EXTENT_M covers under its square: larger ones (the
+    # floor, a table top) need no extent.
+    area = np.bincount(labels.ravel(), weights=pixel_area.ravel(), minlength=count)
+    next_label = int(parts.max()) + 1
+    for label in np.flatnonzero(area[1:] < OBJECT_MAX_EXTENT_M ** 2) + 1:
+        x, y, w, h = (int(v) for v in stats[label, :4])
+        part = labels[y:y + h, x:x + w] == label
+        if whole or _extent(world[y:y + h, x:x + w][part]) < OBJECT_MAX_EXTENT_M:
+            parts[y:y + h, x:x + w][part] = next_label
+            next_label += 1
 
 
 def fill_coplanar_holes(mask: np.ndarray, depth: np.ndarray) -> np.ndarray:
@@ -371,13 +376,15 @@ def fill_coplanar_holes(mask: np.ndarray, depth: np.ndarray) -> np.ndarray:
     count, labels = cv2.connectedComponents((~crop).astype(np.uint8), connectivity=4)
     if count <= 1:
         return mask
-    edge = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    enclosed = np.ones(count, bool)
+    enclosed[0] = False
+    enclosed[np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])] = False
+    if not enclosed.any():
+        return mask
     d = depth[y0:y1, x0:x1]
     z_mask = float(np.median(d[crop & (d > 0)])) if (crop & (d > 0)).any() else 0.0
     out = mask.copy()
-    for label in range(1, count):
-        if label in edge:
-            continue
+    for label in np.flatnonzero(enclosed):
         hole = labels == label
         z_hole = d[hole & (d > 0)]
         if len(z_hole) and abs(float(np.median(z_hole)) - z_mask) <= z_mask * DEPTH_EDGE_REL + DEPTH_EDGE_ABS_M:
