@@ -152,15 +152,21 @@ class LocalMapMatcher:
         explains the scan, comparable between two poses of the same scan."""
         if self._tree is None or len(points_base) == 0:
             raise SimError("fit_residual needs a map and a non-empty scan")
+        world, idx, ok = self._nearest_visible(points_base, pose, cap_m)
+        r = np.full(len(points_base), cap_m)
+        r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[idx[ok]], world[ok] - self._map_pts[idx[ok]])), cap_m)
+        return float(np.mean(r))
+
+    def _nearest_visible(self, points_base: np.ndarray, pose: np.ndarray, gate_m: float):
+        """The scan in the odom frame at `pose`, each point's nearest map point within gate_m, and
+        which of them count: a surface seen from the other side (the far face of a wall) does not."""
         c, s = math.cos(pose[2]), math.sin(pose[2])
         world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
-        dist, idx = self._tree.query(world, k=1, distance_upper_bound=cap_m)
+        dist, idx = self._tree.query(world, k=1, distance_upper_bound=gate_m)
         ok = np.isfinite(dist)
-        safe = np.where(ok, idx, 0)
-        ok &= np.einsum("ij,ij->i", self._map_normals[safe], pose[:2] - self._map_pts[safe]) > 0
-        r = np.full(len(points_base), cap_m)
-        r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[safe[ok]], world[ok] - self._map_pts[safe[ok]])), cap_m)
-        return float(np.mean(r))
+        idx = np.where(ok, idx, 0)
+        ok &= np.einsum("ij,ij->i", self._map_normals[idx], pose[:2] - self._map_pts[idx]) > 0
+        return world, idx, ok
 
     def match(self, points_base: np.ndarray, initial: np.ndarray) -> MatchResult | None:
         """None when too few correspondences support a pose (the caller counts that)."""
@@ -175,12 +181,7 @@ class LocalMapMatcher:
         for it in range(1, cfg.max_iterations + 1):
             gate = gates[min(it - 1, len(gates) - 1)]
             c, s = math.cos(pose[2]), math.sin(pose[2])
-            world = points_base @ np.array([[c, s], [-s, c]]) + pose[:2]
-            dist, idx = self._tree.query(world, k=1, distance_upper_bound=gate)
-            ok = np.isfinite(dist)
-            safe = np.where(ok, idx, 0)
-            # A surface seen from the other side (the far face of a wall) is not a match.
-            ok &= np.einsum("ij,ij->i", self._map_normals[safe], pose[:2] - self._map_pts[safe]) > 0
+            world, idx, ok = self._nearest_visible(points_base, pose, gate)
             if ok.sum() < cfg.min_correspondences:
                 return None
             q, n, pb, pw = self._map_pts[idx[ok]], self._map_normals[idx[ok]], points_base[ok], world[ok]
