@@ -287,7 +287,8 @@ def _find_planes(world: np.ndarray, n: np.ndarray, ok: np.ndarray, pixel_area: n
     """Large horizontal planes (peaks of height among up-facing pixels) and large vertical ones
     (peaks of offset per normal azimuth), each kept where it is large in metres; under depth
     noise (depth_noise_k > 0) each then grows over the pixels on its equation (z: depth, lab:
-    colour, both at the same stride as the rest)."""
+    colour, both at the same stride as the rest). On clean depth, also the labels of their
+    object-sized parts (PLANE_PARTS)."""
     plane = np.zeros(ok.shape, bool)
     raised = np.zeros(ok.shape, bool)
     parts = np.zeros(ok.shape, np.int32)
@@ -581,18 +582,27 @@ def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: in
     return float(prior)
 
 
-def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
+def _region_objectness(x: int, y: int, bw: int, bh: int, area: int, shape: tuple[int, int], min_area: int) -> float | None:
+    """objectness of a region with this box and area; None when it cannot be an object: under
+    min_area, a large share of the image (structure), or a sliver (a plane's border)."""
     h, w = shape
+    if area < min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
+        return None
+    border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
+    return objectness(area, bw, bh, border)
+
+
+def _island_boxes(geometry: FrameGeometry, shape: tuple[int, int], min_area: int) -> tuple[np.ndarray, np.ndarray]:
     boxes, scores = [], []
     for label in range(1, len(geometry.island_stats)):
         x, y, bw, bh, area = (int(v) for v in geometry.island_stats[label])
-        if area < min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
+        shape_score = _region_objectness(x, y, bw, bh, area, shape, min_area)
+        if shape_score is None:
             continue
         if area < MIN_ISLAND_FILL * bw * bh:
             continue  # a frame-like island (shelf, chair, table legs + what stands on them): left to the colour source
-        border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
         boxes.append([x, y, x + bw, y + bh])
-        scores.append(objectness(area, bw, bh, border) * geometric_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
+        scores.append(shape_score * geometric_prior(geometry, geometry.islands[y:y + bh, x:x + bw] == label, x, y))
     return np.array(boxes, np.float64).reshape(-1, 4), np.array(scores, np.float64)
 
 
@@ -685,6 +695,7 @@ class ColourGeometricSegmenter:
         on_top = geometry.raised & candidates
         top_colours = np.bincount(labels[on_top].ravel(), minlength=COLOUR_CLUSTERS) if on_top.any() else None
         masks, scores = [], []
+        fill = FILL_HOLES and self.depth_noise_k == 0
         for c in range(COLOUR_CLUSTERS):
             region = candidates & (labels == c)
             if top_colours is not None and top_colours[c] > 0.3 * top_colours.sum():
@@ -692,32 +703,24 @@ class ColourGeometricSegmenter:
             count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
             for label in range(1, count):
                 x, y, bw, bh, area = (int(v) for v in stats[label])
-                if area < self.min_area or area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
+                shape_score = _region_objectness(x, y, bw, bh, area, (h, w), self.min_area)
+                if shape_score is None:
                     continue
-                border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
-                score = 0.5 * objectness(area, bw, bh, border) * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y)
+                score = 0.5 * shape_score * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y)
                 if score >= self.min_score:
                     region_mask = comp == label
-                    fill = FILL_HOLES and self.depth_noise_k == 0
                     masks.append(fill_coplanar_holes(region_mask, geometry.depth) if fill else region_mask)
                     scores.append(score)
-        if geometry.plane_parts is not None:
-            for label in range(1, int(geometry.plane_parts.max()) + 1):
-                part = geometry.plane_parts == label
-                area = int(part.sum())
-                if area < self.min_area:
-                    continue
-                ys, xs = np.nonzero(part)
-                x, y, bw, bh = int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
-                if area > MAX_OBJECT_FRACTION * h * w or min(bw, bh) < MIN_SIDE_PX:
-                    continue
-                border = x <= BORDER_PX or y <= BORDER_PX or x + bw >= w - BORDER_PX or y + bh >= h - BORDER_PX
-                # One flat face by construction: the flat penalty of geometric_prior would drop
-                # every one of them; they rank after the other masks at equal shape.
-                score = PLANE_PART_WEIGHT * objectness(area, bw, bh, border)
-                if score >= self.min_score:
-                    masks.append(part)
-                    scores.append(score)
+        n_parts = int(geometry.plane_parts.max()) if geometry.plane_parts is not None else 0
+        for label in range(1, n_parts + 1):
+            part = geometry.plane_parts == label
+            x, y, bw, bh = cv2.boundingRect(part.astype(np.uint8))
+            shape_score = _region_objectness(x, y, bw, bh, int(part.sum()), (h, w), self.min_area)
+            # One flat face by construction: the flat penalty of geometric_prior would drop every
+            # one of them; they rank after the other masks at equal shape.
+            if shape_score is not None and PLANE_PART_WEIGHT * shape_score >= self.min_score:
+                masks.append(part)
+                scores.append(PLANE_PART_WEIGHT * shape_score)
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))
