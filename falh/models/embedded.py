@@ -33,12 +33,17 @@ HEAD_ARRAYS = ("feat_mean", "feat_std", "w1", "b1", "crop_size")
 TUNED_PREFIX = "backbone."
 
 
-def _torch(threads: int):
+def _import_torch():
     try:
         import torch
     except ImportError as exc:
         raise FalhError("the embedded encoders need torch: pip install torch==2.13.0 (the CPU build; "
                         "never an unpinned torch, which can pull a multi-GB CUDA build)") from exc
+    return torch
+
+
+def _torch(threads: int):
+    torch = _import_torch()
     if torch.get_num_threads() != threads:
         torch.set_num_threads(threads)
     return torch
@@ -123,6 +128,63 @@ def _load_tuned_backbone(threads: int, tuned: dict[str, np.ndarray], source: str
     return model.eval()
 
 
+class FusedLiteForward:
+    """Inference-only EfficientNet-Lite0 trunk with each batch norm folded into its convolution
+    and the checkpoint's static "same" padding passed to the convolution where it is symmetric.
+    About 2x faster on a CPU than the module (no batch-norm, padding or module-call passes), equal
+    to it within float rounding (~3e-5 on activations up to 6). Lite0 has no squeeze-excite and
+    ReLU6 throughout, which is all this supports; built once from an eval-mode module."""
+
+    def __init__(self, model) -> None:
+        if getattr(model._global_params, "relu_fn", "relu6") != "relu6":
+            raise FalhError("the fused backbone supports EfficientNet-Lite (ReLU6) models only")
+        self.stem = self._fold(model._conv_stem, model._bn0)
+        self.blocks = []
+        for block in model._blocks:
+            args = block._block_args
+            if block.has_se:
+                raise FalhError("the fused backbone does not support squeeze-excite blocks")
+            expand = self._fold(block._expand_conv, block._bn0) if args.expand_ratio != 1 else None
+            skip = bool(block.id_skip and args.stride == 1 and args.input_filters == args.output_filters)
+            self.blocks.append((expand, self._fold(block._depthwise_conv, block._bn1),
+                                self._fold(block._project_conv, block._bn2), skip))
+        self.head = self._fold(model._conv_head, model._bn1)
+
+    @staticmethod
+    def _fold(conv, bn) -> tuple:
+        import torch
+
+        with torch.no_grad():
+            scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+            bias = bn.bias - bn.running_mean * scale
+            if conv.bias is not None:
+                bias = bias + conv.bias * scale
+            weight = (conv.weight * scale.reshape(-1, 1, 1, 1)).contiguous()
+        left, right, top, bottom = getattr(conv.static_padding, "padding", (0, 0, 0, 0))
+        symmetric = left == right and top == bottom
+        return (weight, bias.contiguous(), tuple(conv.stride), (top, left) if symmetric else (0, 0),
+                None if symmetric else (left, right, top, bottom), conv.groups)
+
+    @staticmethod
+    def _conv(x, spec, relu6: bool):
+        import torch.nn.functional as F
+
+        weight, bias, stride, padding, explicit_pad, groups = spec
+        if explicit_pad is not None:
+            x = F.pad(x, explicit_pad)
+        x = F.conv2d(x, weight, bias, stride, padding, 1, groups)
+        return x.clamp_(0.0, 6.0) if relu6 else x
+
+    def __call__(self, x):
+        """(N, 3, H, W) normalised batch -> (N, 1280) pooled features."""
+        x = self._conv(x, self.stem, True)
+        for expand, depthwise, project, skip in self.blocks:
+            y = self._conv(x, expand, True) if expand is not None else x
+            y = self._conv(self._conv(y, depthwise, True), project, False)
+            x = y.add_(x) if skip else y
+        return self._conv(x, self.head, True).mean(dim=(2, 3))
+
+
 class EfficientNetBackbone:
     """ImageNet EfficientNet-Lite0 (some top layers optionally fine-tuned by train-encoder),
     globally average-pooled 1280-d features."""
@@ -136,13 +198,16 @@ class EfficientNetBackbone:
             # Keyed by content: a retrained head at the same path must not get the old layers.
             digest = hashlib.sha256(b"".join(k.encode() + np.ascontiguousarray(v).tobytes()
                                              for k, v in sorted(tuned.items()))).hexdigest()
-            self._model = _Once.get(("effnet-tuned", threads, digest),
-                                    lambda: _load_tuned_backbone(threads, tuned, source))
+            key = ("effnet-tuned", threads, digest)
+            self._model = _Once.get(key, lambda: _load_tuned_backbone(threads, tuned, source))
         else:
-            self._model = _Once.get(("effnet", threads), lambda: _load_backbone(threads))
+            key = ("effnet", threads)
+            self._model = _Once.get(key, lambda: _load_backbone(threads))
+        self._fused = _Once.get(key + ("fused",), lambda: FusedLiteForward(self._model))
 
     @property
     def model(self):
+        """The torch module (for training; inference goes through the fused forward)."""
         return self._model
 
     def preprocess(self, crops: Sequence[np.ndarray]) -> np.ndarray:
@@ -157,13 +222,13 @@ class EfficientNetBackbone:
         with torch.inference_mode():
             for start in range(0, len(crops), self.batch):
                 x = torch.from_numpy(self.preprocess(crops[start:start + self.batch]))
-                out.append(self._model.extract_features(x).mean(dim=(2, 3)).numpy())
+                out.append(self._fused(x).numpy())
         return np.concatenate(out).astype(np.float32)
 
 
 class ProjectionHead:
     """Standardise backbone features, then a linear layer or a one-hidden-layer GELU MLP.
-    Pure numpy: the head is ~1 MB and has no reason to need torch at query time."""
+    ~1 MB of numpy arrays (the file format); the products run in torch, like the backbone."""
 
     def __init__(self, arrays: dict[str, np.ndarray], source: Path) -> None:
         self.source = source
@@ -172,6 +237,7 @@ class ProjectionHead:
         self.layers = [(arrays["w1"].astype(np.float32), arrays["b1"].astype(np.float32))]
         if "w2" in arrays:
             self.layers.append((arrays["w2"].astype(np.float32), arrays["b2"].astype(np.float32)))
+        self._layers_t = None
         self.crop_size = int(arrays["crop_size"])
         self.calibration = (float(arrays["calib_a"]), float(arrays["calib_b"])) if "calib_a" in arrays else None
         if self.layers[0][0].shape[0] != BACKBONE_DIM or self.layers[-1][0].shape[1] != TEXT_DIM:
@@ -179,12 +245,22 @@ class ProjectionHead:
                             f"{self.layers[0][0].shape[0]} -> {self.layers[-1][0].shape[1]}")
 
     def __call__(self, features: np.ndarray) -> np.ndarray:
-        x = (features - self.feat_mean) / self.feat_std
-        for i, (w, b) in enumerate(self.layers):
-            x = x @ w + b
-            if i < len(self.layers) - 1:
-                x = 0.5 * x * (1.0 + np.tanh(0.7978845608 * (x + 0.044715 * x ** 3)))  # GELU (tanh form)
-        return l2_normalise(x)
+        # The products run in torch, on the threads the encoder set: numpy's OpenBLAS keeps its
+        # own two spinning threads, and beside a busy simulator core the head then cost ~60 ms a
+        # frame against ~3 ms.
+        torch = _import_torch()
+        with torch.inference_mode():
+            x = torch.from_numpy(((features - self.feat_mean) / self.feat_std).astype(np.float32))
+            for i, (w, b) in enumerate(self._torch_layers(torch)):
+                x = torch.addmm(b, x, w)
+                if i < len(self.layers) - 1:
+                    x = 0.5 * x * (1.0 + torch.tanh(0.7978845608 * (x + 0.044715 * x ** 3)))  # GELU (tanh form)
+            return l2_normalise(x.numpy())
+
+    def _torch_layers(self, torch):
+        if self._layers_t is None:
+            self._layers_t = [(torch.from_numpy(w), torch.from_numpy(b)) for w, b in self.layers]
+        return self._layers_t
 
 
 class EfficientNetMiniLMImageEncoder:

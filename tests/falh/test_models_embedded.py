@@ -51,6 +51,24 @@ def test_image_encoder_outputs_unit_vectors(pipeline):
     assert pipeline.image_encoder.encode_images([]).shape == (0, 384)
 
 
+def test_fused_backbone_matches_the_module_it_was_folded_from(pipeline):
+    """The inference path folds batch norms into convolutions; it must compute what the torch
+    module computes (plain and fine-tuned layers alike), for any batch size."""
+    import torch
+
+    backbone = pipeline.image_encoder.backbone
+    rng = np.random.default_rng(3)
+    crops = [rng.integers(0, 255, (int(rng.integers(8, 90)), int(rng.integers(8, 90)), 3), dtype=np.uint8)
+             for _ in range(5)]
+    with torch.inference_mode():
+        x = torch.from_numpy(backbone.preprocess(crops))
+        module = backbone.model.extract_features(x).mean(dim=(2, 3)).numpy()
+    fused = backbone.features(crops)
+    assert fused.shape == (5, 1280)
+    np.testing.assert_allclose(fused, module, atol=2e-4, rtol=1e-4)
+    np.testing.assert_allclose(backbone.features(crops[2:3])[0], fused[2], atol=2e-5)
+
+
 def test_flip_average_is_mirror_invariant():
     cfg = dataclasses.replace(EMBEDDED_PERCEPTION, models=ModelsConfig(flip_average=True))
     enc = IMAGE_ENCODERS.create("effnet-lite0-minilm", cfg)
