@@ -74,6 +74,10 @@ class RunnerConfig:
     # within the success radius, since in a cramped studio furniture often hides the object's
     # support from every free pose.
     approach_attempts: tuple[tuple[float, float], ...] = ((0.45, 0.7), (0.75, 0.7), (1.0, 0.7), (0.45, 1.4))
+    # A view pose whose own cell became blocked while the robot drove there (the map fills in as
+    # it goes: static/301 lost a look at its target to "clearance 0.27 m is less than the 0.28 m
+    # the robot needs") is chosen again on the current map, up to this many times.
+    view_goal_retries: int = 2
     log_period_s: float = 0.5  # Rerun stream rate (sim time)
     max_candidates_visited: int = 8
     # When the memory's candidates give no confident match, explore again for up to this many
@@ -112,6 +116,8 @@ class RunnerConfig:
         if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
             raise ScenarioError(f"runner.look_from_m: need 0 < look_from_m < look_within_m, got {self.look_from_m} "
                                 f"and {self.look_within_m}")
+        if self.view_goal_retries < 0:
+            raise ScenarioError(f"runner.view_goal_retries: need >= 0, got {self.view_goal_retries}")
         if self.candidate_check not in CANDIDATE_CHECKS:
             raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
         if self.goal_rank not in GOAL_RANKS:
@@ -438,11 +444,16 @@ class EpisodeRunner:
         """The paper's check of one candidate cell: drive to a reachable pose that sees it, look
         around, keep a view above tau as a possible goal. Returns "timeout" when the drive ran out
         of time, else "done"; visit["status"] says what happened."""
-        goal = self._reachable_view(cand, pose, visit)
-        if goal is None:
-            visit["status"] = "no reachable pose sees the candidate"
-            return "done"
-        status, why = self.session.drive_to(goal, search_end)
+        for attempt in range(self.config.view_goal_retries + 1):
+            goal = self._reachable_view(cand, self.session.pose() if attempt else pose, visit)
+            if goal is None:
+                visit["status"] = "no reachable pose sees the candidate"
+                return "done"
+            status, why = self.session.drive_to(goal, search_end)
+            if status != "unreachable" or not self.session.nav.goal_blocked:
+                break
+            # The map filled in on the way and the view pose lost its clearance: choose again.
+            visit["view_retries"] = attempt + 1
         if status != "reached":
             visit["status"] = f"navigation {status} ({why})"
             return "timeout" if status == "timeout" else "done"

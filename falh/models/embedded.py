@@ -131,7 +131,8 @@ def _load_tuned_backbone(threads: int, tuned: dict[str, np.ndarray], source: str
 class FusedLiteForward:
     """Inference-only EfficientNet-Lite0 trunk with each batch norm folded into its convolution
     and the checkpoint's static "same" padding passed to the convolution where it is symmetric.
-    About 2x faster on a CPU than the module (no batch-norm, padding or module-call passes), equal
+    Channels-last throughout. About 2x faster on a CPU than the module (no batch-norm, padding or
+    module-call passes), equal
     to it within float rounding (~3e-5 on activations up to 6). Lite0 has no squeeze-excite and
     ReLU6 throughout, which is all this supports; built once from an eval-mode module."""
 
@@ -159,7 +160,7 @@ class FusedLiteForward:
             bias = bn.bias - bn.running_mean * scale
             if conv.bias is not None:
                 bias = bias + conv.bias * scale
-            weight = (conv.weight * scale.reshape(-1, 1, 1, 1)).contiguous()
+            weight = (conv.weight * scale.reshape(-1, 1, 1, 1)).contiguous(memory_format=torch.channels_last)
         left, right, top, bottom = getattr(conv.static_padding, "padding", (0, 0, 0, 0))
         symmetric = left == right and top == bottom
         return (weight, bias.contiguous(), tuple(conv.stride), (top, left) if symmetric else (0, 0),
@@ -177,7 +178,9 @@ class FusedLiteForward:
 
     def __call__(self, x):
         """(N, 3, H, W) normalised batch -> (N, 1280) pooled features."""
-        x = self._conv(x, self.stem, True)
+        import torch
+
+        x = self._conv(x.contiguous(memory_format=torch.channels_last), self.stem, True)
         for expand, depthwise, project, skip in self.blocks:
             y = self._conv(x, expand, True) if expand is not None else x
             y = self._conv(self._conv(y, depthwise, True), project, False)

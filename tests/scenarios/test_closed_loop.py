@@ -240,3 +240,42 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     assert searched and all(v["search"] == "unseen" for v in searched), rec["reason"]
     assert searched[0]["coarse_score"] > 0.15 and searched[0]["status"] == "looked"  # above tau, the bar with no possible goal
     assert rec["goal_error_m"] is not None, rec["reason"]
+
+
+def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
+    """The map fills in while the robot drives to a candidate's view pose; when that pose loses
+    its clearance, the check picks a new pose on the current map instead of giving up the look."""
+    from types import SimpleNamespace
+
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    drives = []
+
+    def drive_to(goal, deadline):
+        drives.append(goal)
+        blocked = len(drives) == 1
+        session.nav.goal_blocked = blocked
+        return ("unreachable", "goal is inside an obstacle") if blocked else ("reached", "")
+
+    session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False), drive_to=drive_to,
+                              pose=lambda: Pose2D(0.5, 0.0, 0.0))
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session, runner.config, runner._looked_scores = session, RunnerConfig(), []
+    poses = iter([Pose2D(1.0, 1.0, 0.0), Pose2D(1.2, 0.8, 0.0)])
+    runner._reachable_view = lambda cand, robot, visit: next(poses)
+    runner._look_around = lambda encoded, deadline: None
+    visit = {}
+    cand = SimpleNamespace(object_xyz=None, score=0.3)
+    assert runner._check_view(cand, Pose2D(0, 0, 0), None, visit, 10.0, 20.0, [], [], []) == "done"
+    assert visit["status"] == "looked" and visit["view_retries"] == 1
+    assert drives == [Pose2D(1.0, 1.0, 0.0), Pose2D(1.2, 0.8, 0.0)]
+
+    runner.config = RunnerConfig(view_goal_retries=0)  # off: the first refusal ends the check
+    drives.clear()
+    poses = iter([Pose2D(1.0, 1.0, 0.0)])
+    visit = {}
+    runner._check_view(cand, Pose2D(0, 0, 0), None, visit, 10.0, 20.0, [], [], [])
+    assert visit["status"].startswith("navigation unreachable") and len(drives) == 1
+    with pytest.raises(ScenarioError, match="view_goal_retries"):
+        RunnerConfig(view_goal_retries=-1)
