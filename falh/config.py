@@ -72,6 +72,14 @@ class PerceptionConfig:
     # 0.86, and top-1 from 0.62 to 0.74 (1 px: 0.71, 3 px: 0.72). Clean renders have no such
     # holes, so nothing changes there. 0 = off.
     mask_hole_grow_px: int = 2
+    # Crops of masks whose long side is under crop_context_below_px take crop_context x that side
+    # of surroundings on every side (falh/perception/crops.py). Clean depth only: under depth
+    # noise the masks already reach mask_hole_grow_px past the object's rim, and the margin on
+    # top lowered text top-1. Bench seeds (never the reported 0-3), text top-1 / top-3, off -> on:
+    # clean 4-11 0.848 / 0.883 -> 0.840 / 0.902, clean 12-19 0.803 / 0.900 -> 0.837 / 0.908;
+    # D435i model 4-11 0.789 / 0.844 -> 0.777 / 0.852, 12-19 0.770 / 0.808 -> 0.757 / 0.808.
+    crop_context: float = 0.1
+    crop_context_below_px: int = 60
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -90,6 +98,8 @@ class PerceptionConfig:
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
         _check(self.mask_hole_grow_px >= 0, "perception.mask_hole_grow_px", "must be >= 0")
+        _check(0.0 <= self.crop_context <= 1.0, "perception.crop_context", "must be in [0, 1]")
+        _check(self.crop_context_below_px >= 0, "perception.crop_context_below_px", "must be >= 0")
         _check(math.isfinite(self.depth_noise_k) and self.depth_noise_k >= 0, "perception.depth_noise_k",
                "must be a finite number >= 0 (sigma = k z^2 in metres)")
 
@@ -287,7 +297,9 @@ EMBEDDED_PERCEPTION = PerceptionConfig()
 TEST_DOUBLES_PERCEPTION = PerceptionConfig(
     box_proposer="test-component-boxes", box_segmenter="test-box-fill", full_segmenter="test-connected-components",
     image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector",
-    pair_union_max_fraction=0.0)  # each flat-colour component is one whole object: nothing to join
+    # Each flat-colour component is one whole object: nothing to join; and the colour encoder
+    # describes a crop by its colours, which surroundings would only dilute.
+    pair_union_max_fraction=0.0, crop_context=0.0)
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),

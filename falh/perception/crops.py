@@ -16,8 +16,16 @@ def mask_bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
-def tight_crop(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+def tight_crop(rgb: np.ndarray, mask: np.ndarray, context: float = 0.0, context_below_px: int = 0) -> np.ndarray:
+    """The mask's box; a mask whose long side is under context_below_px gets context x that side
+    of surroundings on every side (clipped to the image): a 20 px object upscaled alone to the
+    encoder's input is a blur, and its support tells what it is."""
     x0, y0, x1, y1 = mask_bbox(mask)
+    side = max(x1 - x0, y1 - y0)
+    if context > 0 and side < context_below_px:
+        pad = int(round(context * side))
+        height, width = mask.shape
+        x0, y0, x1, y1 = max(0, x0 - pad), max(0, y0 - pad), min(width, x1 + pad), min(height, y1 + pad)
     return np.ascontiguousarray(rgb[y0:y1, x0:x1])
 
 

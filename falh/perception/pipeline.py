@@ -43,7 +43,7 @@ def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
 @dataclass(frozen=True)
 class PerceptionResult:
     masks: np.ndarray  # (N, H, W) bool, equation (1) output
-    features: np.ndarray  # (N, D) float32, unit norm, row i encodes tight_crop(masks[i])
+    features: np.ndarray  # (N, D) float32, unit norm, row i encodes tight_crop(masks[i], ...)
     sources: tuple[str, ...]
     scores: np.ndarray
 
@@ -82,7 +82,9 @@ class PerceptionPipeline:
         return self.image_encoder.dim
 
     def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
-        crops = [tight_crop(frame.rgb, m) for m in masks]
+        cfg = self.config
+        context = cfg.crop_context if cfg.depth_noise_k == 0 else 0.0
+        crops = [tight_crop(frame.rgb, m, context, cfg.crop_context_below_px) for m in masks]
         features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
         return check_features(features, len(crops), self.feature_dim, "image encoder")
 

@@ -159,3 +159,35 @@ def test_masks_grow_over_depth_holes_but_not_onto_valid_depth():
     assert not (grown & ~np.isnan(depth) & ~inner).any()  # valid depth never joins
     assert np.array_equal(grow_into_depth_holes(inner[None], depth, 0)[0], inner)
     assert np.array_equal(grow_into_depth_holes(inner[None], np.full((H, W), 2.0, np.float32), 2)[0], inner)
+
+
+def test_small_masks_are_cropped_with_context_on_clean_depth_only():
+    import pytest
+
+    from falh.errors import FalhError
+    from falh.perception.crops import tight_crop
+
+    rgb = (np.arange(H * W * 3) % 251).astype(np.uint8).reshape(H, W, 3)
+    small, large, corner = rect(50, 40, 70, 50), rect(5, 5, 75, 55), rect(0, 0, 20, 10)  # (x0, y0, x1, y1)
+    assert tight_crop(rgb, small).shape == (10, 20, 3)
+    assert np.array_equal(tight_crop(rgb, small, 0.1, 60), rgb[38:52, 48:72])  # 0.1 x 20 px each side
+    assert tight_crop(rgb, large, 0.1, 60).shape == (50, 70, 3)  # long side 70 >= 60: the box only
+    assert tight_crop(rgb, corner, 0.1, 60).shape == (12, 22, 3)  # clipped at the image's edge
+    encoded = []
+
+    class Spy:
+        dim = 4
+
+        def encode_images(self, crops):
+            encoded.extend(c.shape for c in crops)
+            return np.tile(np.array([1.0, 0, 0, 0], np.float32), (len(crops), 1))
+
+    frame = two_objects()
+    for noise_k, expect in ((0.0, (24, 24, 3)), (0.01, (20, 20, 3))):
+        cfg = dataclasses.replace(TEST_DOUBLES_PERCEPTION, depth_noise_k=noise_k, crop_context=0.1)
+        pipeline = PerceptionPipeline(cfg, None, None, None, Spy())
+        encoded.clear()
+        pipeline.encode_masks(frame, np.array([rect(10, 20, 30, 40)]))
+        assert encoded == [expect]
+    with pytest.raises(FalhError, match="crop_context"):
+        dataclasses.replace(TEST_DOUBLES_PERCEPTION, crop_context=-0.1)
