@@ -132,9 +132,9 @@ class FusedLiteForward:
     """Inference-only EfficientNet-Lite0 trunk with each batch norm folded into its convolution
     and the checkpoint's static "same" padding passed to the convolution where it is symmetric.
     Channels-last throughout. About 2x faster on a CPU than the module (no batch-norm, padding or
-    module-call passes), equal
-    to it within float rounding (~3e-5 on activations up to 6). Lite0 has no squeeze-excite and
-    ReLU6 throughout, which is all this supports; built once from an eval-mode module."""
+    module-call passes), and equal to it within float rounding (~3e-5 on activations up to 6).
+    Lite0 has no squeeze-excite and ReLU6 throughout, which is all this supports; built once from
+    an eval-mode module."""
 
     def __init__(self, model) -> None:
         if getattr(model._global_params, "relu_fn", "relu6") != "relu6":
