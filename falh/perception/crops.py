@@ -1,5 +1,6 @@
-"""Tight crops c(m): the mask's bounding box, RGB not masked (the encoder sees the context the
-reference code shows it, and the crop stays a plain image for any encoder)."""
+"""Tight crops c(m): the mask's bounding box (small masks optionally with a margin of
+surroundings), RGB not masked (the encoder sees the context the reference code shows it, and
+the crop stays a plain image for any encoder)."""
 from __future__ import annotations
 
 import numpy as np
