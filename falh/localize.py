@@ -75,16 +75,27 @@ def as_query(query: QueryLike) -> Query | EncodedQuery:
     raise FalhError(f"query: expected text, an image crop or a Query, got {type(query).__name__}")
 
 
-def encode_query(query: QueryLike, image_encoder: ImageEncoder, text_encoder: TextEncoder) -> EncodedQuery:
-    """t = phi_T(q_text) or phi_I(c_ref)."""
+def encode_query(query: QueryLike, image_encoder: ImageEncoder, text_encoder: TextEncoder,
+                 mirror_reference: bool = True) -> EncodedQuery:
+    """t = phi_T(q_text) or phi_I(c_ref). A reference image is encoded together with its mirror
+    image and the two embeddings averaged (mirror_reference): the photo shows one side of the
+    object, the robot may see the other, and one extra crop per query is cheap. Chosen on
+    benchmark seeds 4-19, never the reported ones: reference-image top-1 +3 of 349 queries."""
     q = as_query(query)
     if isinstance(q, EncodedQuery):
         return q
     if q.is_text:
-        t = check_features(text_encoder.encode_texts([q.text]), 1, text_encoder.dim, "text encoder")
+        t = check_features(text_encoder.encode_texts([q.text]), 1, text_encoder.dim, "text encoder")[0]
     else:
-        t = check_features(image_encoder.encode_images([np.asarray(q.image)]), 1, image_encoder.dim, "image encoder")
-    return EncodedQuery(q, t[0])
+        image = np.asarray(q.image)
+        crops = [image, np.ascontiguousarray(image[:, ::-1])] if mirror_reference else [image]
+        views = check_features(image_encoder.encode_images(crops), len(crops), image_encoder.dim, "image encoder")
+        t = views.sum(axis=0)
+        norm = float(np.linalg.norm(t))
+        if norm == 0.0:
+            raise FalhError("image encoder: the reference image and its mirror image have opposite embeddings")
+        t = (t / norm).astype(np.float32)
+    return EncodedQuery(q, t)
 
 
 @dataclass(frozen=True)

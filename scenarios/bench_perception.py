@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from falh.config import EMBEDDED_PERCEPTION, PerceptionConfig
+from falh.localize import Query, encode_query
 from falh.perception import TEXT_ENCODERS
 from falh.perception.pipeline import PerceptionPipeline
 from robot_sim.robot.camera import D435iCamera, D435iConfig
@@ -223,7 +224,7 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
                     record("paraphrase_far_top1", result.masks, result.features @ pq if has_masks else None, same_cat)
                 ref = _reference_crop(frames, f_idx, body)
                 if ref is not None:
-                    iq = pipeline.image_encoder.encode_images([ref])[0]
+                    iq = encode_query(Query(image=ref), pipeline.image_encoder, text_encoder).vector
                     same_look = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and v == variant]
                     record("image_top1", result.masks, result.features @ iq if has_masks else None, same_look)
         log(f"apartment {g + 1}/{len(groups)} done")

@@ -61,6 +61,10 @@ class RunnerConfig:
     # 53 from farther.
     look_within_m: float = 2.5
     look_from_m: float = 1.5
+    # When no pose on the stored camera's line sees the object from look_from_m, look from the
+    # nearest free pose on any side of it (within look_within_m) before falling back to the
+    # stored far view.
+    view_from_any_side: bool = True
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
@@ -644,11 +648,26 @@ class EpisodeRunner:
                     return goal.pose
                 if goal is not None:
                     visit["view"] = f"stored (closer: {goal.reason})"
+                    around = self._view_around(grid, xyz, robot, stand_off)
+                    if around is not None:
+                        visit["view"] = f"around the object (in line: {goal.reason})"
+                        return around
         try:
             goal = candidate_goal(grid, camera, robot)
         except NavigationError:
             return None
         return goal.pose
+
+    def _view_around(self, grid, xyz, robot: Pose2D, stand_off: float) -> Pose2D | None:
+        """The free pose nearest the object, at least stand_off - 0.2 m from it, on any side with a
+        line of sight, facing it: where furniture or walls block the stored camera's line to the
+        object, another side often sees it (in session 16's suites, looks from the stored far view
+        after a failed closer pose missed a target the memory pointed at 4 times in 9)."""
+        if not self.config.view_from_any_side:
+            return None
+        centre = Pose2D(float(xyz[0]), float(xyz[1]), 0.0)
+        cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2, max_radius_m=self.config.look_within_m)
+        return candidate_goal(grid, centre, robot, look_at_xy=xyz[:2], config=cfg).pose
 
     def _look_around(self, encoded, deadline: float):
         """Fine search at the candidate: straight ahead, then a little left and right."""

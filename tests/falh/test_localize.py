@@ -304,3 +304,31 @@ def test_a_forced_first_stop_orders_the_rest_optimally_after_it():
         assert np.isfinite(cost)
     with pytest.raises(FalhError, match="forced first stop 4"):
         solve_visit_order(start, poses, scores, 0.05, first=4)
+
+
+class _SidedEncoder:
+    """Embeds which half of a crop is brighter: a crop and its mirror image disagree."""
+
+    dim = 2
+
+    def encode_images(self, crops):
+        out = []
+        for c in crops:
+            half = c.shape[1] // 2
+            left, right = float(c[:, :half].mean()), float(c[:, half:].mean())
+            v = np.array([1.0 + left, 1.0 + right])
+            out.append(v / np.linalg.norm(v))
+        return np.asarray(out, np.float32)
+
+
+def test_a_reference_image_is_encoded_with_its_mirror_image():
+    from falh.localize import encode_query
+
+    crop = np.zeros((4, 6, 3), np.uint8)
+    crop[:, :3] = 3  # left half brighter
+    enc = _SidedEncoder()
+    alone = encode_query(Query(image=crop), enc, None, mirror_reference=False).vector
+    both = encode_query(Query(image=crop), enc, None).vector
+    assert alone[0] > alone[1]
+    assert both == pytest.approx(np.full(2, 1 / math.sqrt(2)), abs=1e-6)  # the two sides weigh the same
+    assert both.dtype == np.float32

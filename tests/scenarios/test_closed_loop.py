@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
@@ -150,9 +152,39 @@ def test_far_candidates_are_looked_at_from_closer():
     (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), config).run().records
     views = [v["view"] for v in rec["visits"] if "view" in v]
     assert "closer" in views, rec["visits"]
-    assert all(v == "closer" or v.startswith("stored (closer: ") for v in views)
+    assert all(v == "closer" or v.startswith(("stored (closer: ", "around the object (in line: ")) for v in views)
     with pytest.raises(ScenarioError, match="look_from_m"):
         runner_module.RunnerConfig(look_within_m=1.0, look_from_m=1.5)
+
+
+def test_an_object_hidden_from_the_stored_side_is_looked_at_from_another_side():
+    """A shelf side stands between the stored far camera and the object: no pose on that line
+    sees it from look_from_m, so the look comes from the nearest free pose on another side."""
+    from types import SimpleNamespace
+
+    from navigation.candidate_goal import line_of_sight
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+    from tests.navigation.synthetic import World
+
+    grid = World.empty(8.0, 4.0).box(3.3, 0.8, 3.4, 3.2).truth_cost_grid()
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session = SimpleNamespace(nav=SimpleNamespace(cost_grid=lambda: grid), latest_frame=None)
+    cand = SimpleNamespace(pose=Pose2D(0.5, 2.0, 0.0), object_xyz=np.array([4.0, 2.0, 0.5]))
+    robot = Pose2D(0.6, 0.6, 0.0)
+
+    runner.config = RunnerConfig()
+    visit = {}
+    pose = runner._reachable_view(cand, robot, visit)
+    assert visit["view"].startswith("around the object (in line: no free pose"), visit
+    assert 1.3 - 1e-6 <= np.hypot(pose.x - 4.0, pose.y - 2.0) <= 2.5
+    assert line_of_sight(grid, pose.xy, (4.0, 2.0), 0.25) and not grid.blocked_at(pose.xy[None])[0]
+    assert abs(math.remainder(pose.yaw - math.atan2(2.0 - pose.y, 4.0 - pose.x), 2 * math.pi)) < 1e-9
+
+    runner.config = RunnerConfig(view_from_any_side=False)  # off: back to the stored view
+    visit = {}
+    assert runner._reachable_view(cand, robot, visit) == cand.pose
+    assert visit["view"].startswith("stored (closer: no free pose")
 
 
 def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch):
