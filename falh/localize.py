@@ -80,7 +80,8 @@ def encode_query(query: QueryLike, image_encoder: ImageEncoder, text_encoder: Te
     """t = phi_T(q_text) or phi_I(c_ref). A reference image is encoded together with its mirror
     image and the two embeddings averaged (mirror_reference): the photo shows one side of the
     object, the robot may see the other, and one extra crop per query is cheap. Chosen on
-    benchmark seeds 4-19, never the reported ones: reference-image top-1 +3 of 349 queries."""
+    benchmark seeds 4-19, never the reported ones: reference-image top-1 +3 of 349 queries on
+    clean renders, +1 through the D435i model."""
     q = as_query(query)
     if isinstance(q, EncodedQuery):
         return q
