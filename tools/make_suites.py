@@ -1,15 +1,20 @@
-"""Write the built-in evaluation suites `scenarios/{static,dynamic}/*.yaml`.
+"""Write the built-in evaluation suites `scenarios/{static,dynamic,tuning}/*.yaml`.
 
 Each file is one apartment (episode) with 10 queries chosen by seed from the objects really in it:
 plain names, synonyms, colour-qualified names (targeting that one object), descriptions
 ("something to drink coffee from") and reference-image queries. The dynamic suite also moves
 objects after exploration and between / during queries, so that some targets are relocated.
 
-    python tools/make_suites.py
+The `tuning` suite is built like `dynamic` (static and relocated targets) on flats of its own:
+judge a closed-loop change there first, then run the reported `static` and `dynamic` suites once.
+
+    python tools/make_suites.py            # all three
+    python tools/make_suites.py tuning     # only the named suites
 """
 from __future__ import annotations
 
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +26,10 @@ SUITES = Path(__file__).resolve().parents[1] / "scenarios"
 # Seeds 300+: never used to train the image head (scenarios.encoder_data.TRAIN_SEEDS is 100-163).
 STATIC = [(301, "two_room"), (302, "studio"), (303, "corridor"), (304, "two_room"), (305, "studio")]
 DYNAMIC = [(201, "two_room"), (202, "studio"), (203, "corridor"), (204, "two_room"), (205, "studio")]
+# Seeds 400+: apart from the reported suites and from training (held out for tuning).
+TUNING = [(401, "two_room"), (402, "studio"), (403, "corridor"), (404, "two_room"), (405, "studio")]
+SUITE_EPISODES = {"static": STATIC, "dynamic": DYNAMIC, "tuning": TUNING}
+WITH_EVENTS = ("dynamic", "tuning")
 QUERIES_PER_EPISODE = 10
 KINDS = ["name", "name", "synonym", "colour", "description", "image", "name", "colour", "synonym", "image"]
 
@@ -77,8 +86,12 @@ def write(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def main() -> None:
-    for suite, episodes in (("static", STATIC), ("dynamic", DYNAMIC)):
+def main(argv: list[str]) -> None:
+    unknown = [name for name in argv if name not in SUITE_EPISODES]
+    if unknown:
+        raise SystemExit(f"unknown suite(s) {unknown}; suites: {list(SUITE_EPISODES)}")
+    for suite in argv or list(SUITE_EPISODES):
+        episodes = SUITE_EPISODES[suite]
         folder = SUITES / suite
         folder.mkdir(parents=True, exist_ok=True)
         for seed, template in episodes:
@@ -87,11 +100,11 @@ def main() -> None:
                 queries = _queries(apt, rng)
                 data = {"name": f"{suite}-{seed}-{template}", "world": {"seed": seed, "template": template},
                         "queries": queries}
-                if suite == "dynamic":
+                if suite in WITH_EVENTS:
                     data["events"] = _dynamic_events(apt, queries, rng)
             write(folder / f"{seed}_{template}.yaml", data)
             print(f"wrote {folder / f'{seed}_{template}.yaml'}")
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

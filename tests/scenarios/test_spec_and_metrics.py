@@ -62,6 +62,21 @@ def test_bad_yaml_names_file_and_line(tmp_path):
         load_scenario(tmp_path / "missing.yaml")
 
 
+def test_built_in_suites_parse_and_use_flats_of_their_own():
+    """Tuning on the tuning suite says nothing about the reported suites only if no flat is shared."""
+    from scenarios.evaluate import BUILTIN_SUITES, resolve_suite
+
+    seeds = {}
+    for suite in BUILTIN_SUITES:
+        files = resolve_suite(suite)
+        assert len(files) >= 5, suite
+        seeds[suite] = {load_scenario(f).world.seed for f in files}
+        assert len(seeds[suite]) == len(files), f"{suite}: two files share a flat"
+    for a in BUILTIN_SUITES:
+        for b in BUILTIN_SUITES:
+            assert a == b or not seeds[a] & seeds[b], f"{a} and {b} share flats {seeds[a] & seeds[b]}"
+
+
 def test_point_to_aabb():
     box = ((0, 0, 0), (1, 1, 1))
     assert point_to_aabb((0.5, 0.5, 0.5), box) == 0
