@@ -91,6 +91,11 @@ class RunnerConfig:
     # tau are mostly distractors: 54 checks in 18 queries looked at the target once, and query
     # time nearly doubled (session 13, docs/scenarios.md).
     search_unseen_checks: int = 0
+    # A confident view ends the search only when no remaining candidate on another object has a
+    # higher coarse score: the visit order (equation 4) goes to a near cell first, and a
+    # look-alike there (a potted plant at 0.46 for "lemon", whose best cell scored 0.48) ended
+    # the query before the memory's best answer was looked at.
+    confident_unless_outranked: bool = True
     search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
     # try up to 8 of its cells, 1 m apart, for one that a free pose sees.
@@ -351,6 +356,9 @@ class EpisodeRunner:
             if verified and (not plan.candidates or max(v[2] for v in verified) >= max(c.score for c in plan.candidates)):
                 reason = "verified the best remaining object"
                 break  # no unchecked object scores higher in the memory than one already confirmed
+            sure = max((found for found, _ in possible if found.confident), key=lambda f: f.score, default=None)
+            if sure is not None and not self._memory_outranks(sure, plan.candidates):
+                break  # a confident view, and no other object the memory scores higher is left
             if not plan.candidates:
                 reason = "no candidate left" if visited else "no memory entries"
                 break
@@ -370,7 +378,7 @@ class EpisodeRunner:
             if self._check_view(cand, pose, encoded, visit, search_end, deadline, looked, checked, possible) == "timeout":
                 reason = visit["status"]
                 break
-            if possible and possible[-1][1] is visit and possible[-1][0].confident:
+            if possible and possible[-1][1] is visit and possible[-1][0].confident and not self.config.confident_unless_outranked:
                 break
             if visit["status"] != "looked":
                 reason = visit["status"]
@@ -536,6 +544,16 @@ class EpisodeRunner:
                 continue
             return Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), 0, e.stamp, point.copy() if known else None)
         return None
+
+    def _memory_outranks(self, found: FineResult, candidates) -> bool:
+        """Whether a remaining candidate on another object (its point farther than same_goal_m
+        from the goal) has a coarse score above the confident view's fine score; only with
+        confident_unless_outranked, so that a confident view does not end the search before it."""
+        if not self.config.confident_unless_outranked:
+            return False
+        goal = np.asarray(found.goal.aabb_center, dtype=float)
+        return any(c.score > found.score for c in candidates
+                   if c.object_xyz is None or np.linalg.norm(np.asarray(c.object_xyz, dtype=float) - goal) > self.config.same_goal_m)
 
     def _goal_rank(self, possible: list, encoded) -> list[float] | None:
         """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""

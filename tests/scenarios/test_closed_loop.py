@@ -187,6 +187,27 @@ def test_an_object_hidden_from_the_stored_side_is_looked_at_from_another_side():
     assert visit["view"].startswith("stored (closer: no free pose")
 
 
+def test_a_confident_view_ends_the_search_only_when_no_other_object_scores_higher():
+    """The visit order goes to a near cell first; a look-alike there must not end the query while
+    the memory scores another object higher than that look (other views of the same object, or
+    lower scores, do not count)."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig()
+    sure = SimpleNamespace(score=0.46, goal=SimpleNamespace(aabb_center=np.array([1.0, 0.0, 0.5])))
+    cand = lambda score, xyz: SimpleNamespace(score=score, object_xyz=None if xyz is None else np.array(xyz))  # noqa: E731
+    assert runner._memory_outranks(sure, [cand(0.40, [5.0, 0.0, 0.5]), cand(0.48, [4.0, 2.0, 0.6])])
+    assert runner._memory_outranks(sure, [cand(0.48, None)])  # no point known: may be another object
+    assert not runner._memory_outranks(sure, [cand(0.55, [1.2, 0.1, 0.5])])  # another view of the same object
+    assert not runner._memory_outranks(sure, [cand(0.45, [4.0, 2.0, 0.6])])
+    assert not runner._memory_outranks(sure, [])
+    runner.config = RunnerConfig(confident_unless_outranked=False)  # the paper: the first confident view ends it
+    assert not runner._memory_outranks(sure, [cand(0.48, [4.0, 2.0, 0.6])])
+
+
 def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch):
     """goal_rank="memory": each possible goal gets the memory's best score for a mask near it."""
     import dataclasses
