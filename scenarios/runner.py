@@ -93,8 +93,9 @@ class RunnerConfig:
     search_unseen_checks: int = 0
     # A confident view ends the search only when no remaining candidate on another object has a
     # higher coarse score: the visit order (equation 4) goes to a near cell first, and a
-    # look-alike there (a potted plant at 0.46 for "lemon", whose best cell scored 0.48) ended
-    # the query before the memory's best answer was looked at.
+    # look-alike there (tuning/401 q0: a potted plant at 0.46 for "lemon", whose best cell scored
+    # 0.48) ended the query before the memory's best answer was looked at. Tuning suite: 24 -> 27
+    # of 50 (docs/scenarios.md).
     confident_unless_outranked: bool = True
     search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
