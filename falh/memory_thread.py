@@ -5,7 +5,10 @@ and counted, since a stale view is worth less than the newest one. Readers query
 snapshots, so a query never sees a half-written entry. A failure inside the thread is kept and
 raised to the owner on its next call (submit / snapshot / flush / close); the thread never dies
 silently. `synchronous=True` processes every frame in order inside submit(), for tests and
-reproducible runs.
+reproducible runs. `ordered=True` is as reproducible and still runs beside the caller: no frame
+is dropped, and snapshot() first waits for every frame submitted before it, so each read sees
+what synchronous mode would have (with a perceiver in another process, `PerceptionProcess`, the
+perception then uses a second core).
 """
 from __future__ import annotations
 
@@ -45,13 +48,18 @@ class ThreadStats:
 
 
 class MemoryThread:
-    def __init__(self, memory: Memory, perceive: Perceive, queue_size: int | None = None, synchronous: bool = False) -> None:
+    def __init__(self, memory: Memory, perceive: Perceive, queue_size: int | None = None, synchronous: bool = False,
+                 ordered: bool = False, read_timeout_s: float = 300.0) -> None:
         self.memory = memory
         self._perceive = perceive
         self._queue_size = memory.config.queue_size if queue_size is None else queue_size
         if self._queue_size < 1:
             raise FalhError(f"queue_size must be >= 1, got {self._queue_size}")
+        if synchronous and ordered:
+            raise FalhError("MemoryThread: synchronous and ordered exclude each other (ordered runs a thread)")
         self.synchronous = synchronous
+        self.ordered = ordered
+        self.read_timeout_s = read_timeout_s  # ordered snapshot(): how long a read waits for the backlog
         self._queue: deque[RGBDFrame] = deque()
         self._cond = threading.Condition()
         self._error: BaseException | None = None
@@ -99,14 +107,17 @@ class MemoryThread:
                 self._process(frame)
                 self._raise_if_failed()
                 return
-            if len(self._queue) >= self._queue_size:
+            if len(self._queue) >= self._queue_size and not self.ordered:
                 self._queue.popleft()
                 self._dropped += 1
             self._queue.append(frame)
             self._cond.notify_all()
 
     def snapshot(self) -> MemorySnapshot:
-        """A consistent view for queries; raises first if the thread has failed."""
+        """A consistent view for queries; raises first if the thread has failed. Ordered: the view
+        after every frame submitted so far."""
+        if self.ordered:
+            self.flush(self.read_timeout_s)
         with self._cond:
             self._raise_if_failed()
         return self.memory.snapshot()

@@ -9,6 +9,7 @@ true pose, free-space grid) is read by the scoring code alone.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -26,6 +27,7 @@ from falh.localize import Candidate, CoarseLocalizer, Query, passed_over
 from falh.memory import Memory
 from falh.memory_thread import MemoryThread
 from falh.perception import TEXT_ENCODERS, PerceptionPipeline
+from falh.perception.process import PerceptionProcess
 from navigation.candidate_goal import CandidateGoalConfig, candidate_goal, closer_camera_pose, nearest_reachable_pose
 from navigation.errors import NavigationError
 from navigation.exploration import EXPLORERS, CameraCoverageConfig, CameraCoverageExplorer, ExplorationSession
@@ -51,6 +53,11 @@ class RunnerConfig:
     # planner stops by iteration counts, so the same scenario gives the same per-query results on
     # any machine load and worker count.
     deterministic: bool = True
+    # Perceive keyframes in a child process: the simulator holds the GIL while it renders and
+    # steps physics, so only a process puts the memory's perception on a second core. Results are
+    # identical to in-process perception (the memory thread then runs ordered: every read waits
+    # for the keyframes submitted before it). `falh-sim demo`: 620 -> 537 s wall, same results.
+    perception_process: bool = True
     keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
     look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
@@ -230,7 +237,13 @@ class EpisodeRunner:
         if log:
             log.rl.log_apartment(log.rec, apt)
             log.rl.log_objects(log.rec, apt.registry)
-        with MemoryThread.from_pipeline(memory, pipeline, synchronous=self.config.deterministic) as thread:
+        with contextlib.ExitStack() as stack:
+            if self.config.perception_process:
+                perceive = stack.enter_context(PerceptionProcess(cfg.perception))
+                thread = MemoryThread(memory, perceive, ordered=self.config.deterministic)
+            else:
+                thread = MemoryThread.from_pipeline(memory, pipeline, synchronous=self.config.deterministic)
+            stack.enter_context(thread)
             self.thread = thread
             self.localizer = CoarseLocalizer(thread, pipeline.image_encoder, text_encoder, cfg.localizer)
             session.on_keyframe = lambda frame: thread.submit(self._falh_frame(frame))
@@ -418,6 +431,8 @@ class EpisodeRunner:
         outcome.stopped = True
         outcome.time_s = session.sim_time - t0
         outcome.candidates_visited = len(visits)
+        if self.thread.ordered:
+            self.thread.flush(self.thread.read_timeout_s)  # the memory as synchronous mode has it now
         outcome.memory_bytes = self.memory.nbytes
         outcome.perception_fps = self.thread.stats.ingest_hz
         outcome.reason = reason

@@ -162,3 +162,31 @@ def test_pipeline_feeds_the_thread():
     # each mask's world point comes from the frame's depth: the red and blue rectangles stand
     # 2 m and 3 m ahead of a camera at the origin looking along +x, the background 4 m
     assert sorted(entry.points[:, 0].tolist()) == pytest.approx([2.0, 3.0, 4.0], abs=1e-3)
+
+
+def test_ordered_reads_see_every_frame_submitted_before_them():
+    """Ordered mode runs beside the caller but never drops, and each snapshot waits for the
+    backlog: the same memory as synchronous mode at every read."""
+    release = threading.Event()
+
+    def held(frame):
+        release.wait(10)
+        return stamped_features(frame)
+
+    thread = MemoryThread(Memory(MemoryConfig(queue_size=1), DIM), held, ordered=True)
+    batch = frames(12)
+    for frame in batch:
+        thread.submit(frame)  # queue_size 1, yet nothing is dropped
+    assert thread.stats.processed == 0  # submit did not wait for perception
+    threading.Timer(0.2, release.set).start()
+    seen = thread.snapshot()
+    assert thread.stats.dropped == 0 and thread.stats.processed == 12
+    memory = Memory(MemoryConfig(), DIM)
+    with MemoryThread(memory, stamped_features, synchronous=True) as reference:
+        for frame in batch:
+            reference.submit(frame)
+    expected = {e.key: (e.stamp, e.features.tobytes()) for e in memory.snapshot().entries}
+    assert {e.key: (e.stamp, e.features.tobytes()) for e in seen.entries} == expected
+    thread.close()
+    with pytest.raises(FalhError, match="exclude"):
+        MemoryThread(Memory(MemoryConfig(), DIM), stamped_features, synchronous=True, ordered=True)

@@ -100,6 +100,16 @@ def test_worker_count_does_not_change_results(tmp_path):
     assert _results(files, tmp_path / "out1", workers=1) == _results(files, tmp_path / "out2", workers=2)
 
 
+def test_perception_in_a_child_process_gives_the_in_process_results(tmp_path):
+    """The memory's perception on a second core (the default) changes timing, never results."""
+    from scenarios.runner import RunnerConfig
+
+    files = _two_short_episodes(tmp_path)[:1]
+    in_process = _results(files, tmp_path / "inline", runner_config=RunnerConfig(perception_process=False))
+    assert RunnerConfig().perception_process
+    assert _results(files, tmp_path / "child", runner_config=RunnerConfig()) == in_process
+
+
 def test_ray_backend_gives_the_local_results(tmp_path):
     """The optional Ray backend (pip install 'falh-sim[ray]') on a local Ray instance."""
     pytest.importorskip("ray")
