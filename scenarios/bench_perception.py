@@ -24,6 +24,7 @@ from falh.config import EMBEDDED_PERCEPTION, PerceptionConfig
 from falh.localize import Query, encode_query
 from falh.perception import TEXT_ENCODERS
 from falh.perception.pipeline import PerceptionPipeline
+from falh.perception.process import PerceptionProcess
 from robot_sim.robot.camera import D435iCamera, D435iConfig
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.bench_queries import PARAPHRASES
@@ -254,8 +255,11 @@ def _reference_crop(frames: list[BenchFrame], f_idx: int, body: int) -> np.ndarr
     return np.ascontiguousarray(best.view.rgb[y0:y1, x0:x1])
 
 
-def run_perception_bench(cfg: BenchConfig = BenchConfig(n_apartments=2, views_per_apartment=10), warmup: int = 2) -> dict:
-    """Masks + encoding per frame at 424x240 (the pipeline the memory thread runs)."""
+def run_perception_bench(cfg: BenchConfig = BenchConfig(n_apartments=2, views_per_apartment=10), warmup: int = 2,
+                         workers: int = 2) -> dict:
+    """Masks + encoding per frame at 424x240 (the pipeline the memory thread runs): the latency in
+    one process, and the throughput of `workers` processes taking frames in turn (one per core:
+    Python runs one thread at a time, so processes are how the pipeline uses a second core)."""
     frames = [fr.view.frame(float(i)) for group in render_bench_frames(cfg) for i, fr in enumerate(group)]
     pipeline = PerceptionPipeline.from_config(cfg.perception)
     for f in frames[:warmup]:
@@ -264,8 +268,26 @@ def run_perception_bench(cfg: BenchConfig = BenchConfig(n_apartments=2, views_pe
     for f in frames:
         masks += len(pipeline(f).masks)
     dt = time.perf_counter() - t0
+    fps_one = len(frames) / dt
+    fps = fps_one
+    if workers > 1:
+        with PerceptionProcess(cfg.perception, workers=workers) as pool:
+            for f in frames[:warmup * workers]:  # each child warms up on `warmup` frames
+                pool.submit(f)
+            while pool.in_flight:
+                pool.result()
+            pool_masks, t0 = 0, time.perf_counter()
+            for f in frames:
+                pool.submit(f)
+                if pool.in_flight >= 2 * workers:
+                    pool_masks += len(pool.result()[0])
+            while pool.in_flight:
+                pool_masks += len(pool.result()[0])
+            fps = len(frames) / (time.perf_counter() - t0)
+        if pool_masks != masks:
+            raise RuntimeError(f"perception processes found {pool_masks} masks where one process found {masks}")
     h, w = frames[0].shape
-    return {"fps": round(len(frames) / dt, 2), "ms_per_frame": round(1000 * dt / len(frames), 1),
-            "masks_per_frame": round(masks / len(frames), 2), "frames": len(frames), "resolution": f"{w}x{h}",
-            "torch_threads": cfg.perception.models.torch_threads, "target_fps": TARGETS["fps"],
-            "passed": bool(len(frames) / dt >= TARGETS["fps"])}
+    return {"fps": round(fps, 2), "ms_per_frame": round(1000 * dt / len(frames), 1), "fps_one_process": round(fps_one, 2),
+            "workers": workers, "masks_per_frame": round(masks / len(frames), 2), "frames": len(frames),
+            "resolution": f"{w}x{h}", "torch_threads": cfg.perception.models.torch_threads,
+            "target_fps": TARGETS["fps"], "passed": bool(fps >= TARGETS["fps"])}

@@ -1,15 +1,18 @@
-"""Perception in a child process, for the memory thread.
+"""Perception in child processes, for the memory thread and the perception benchmark.
 
 A simulator (pybullet) holds the GIL while it renders and steps physics, so a perception thread
-beside it gets no second core; a process does. The child builds its own PerceptionPipeline from
+beside it gets no second core; a process does. Each child builds its own PerceptionPipeline from
 the same config and answers one frame at a time with the frame's features and each mask's world
 point, i.e. what `MemoryThread.from_pipeline` computes in-process, bit for bit (same code, same
-one torch thread). A child that fails or dies raises in the caller, with the child's traceback.
+one torch thread). With several children, frames go to them in turn and results come back in
+the order the frames were submitted. A child that fails or dies raises in the caller, with the
+child's traceback.
 """
 from __future__ import annotations
 
 import multiprocessing as mp
 import traceback
+from collections import deque
 
 import numpy as np
 
@@ -20,7 +23,7 @@ from falh.geometry import mask_points_world
 
 
 class PerceptionProcessError(RuntimeError):
-    """The perception child failed or died; the message carries its traceback."""
+    """A perception child failed or died; the message carries its traceback."""
 
 
 def _serve(conn, config: PerceptionConfig) -> None:
@@ -46,58 +49,93 @@ def _serve(conn, config: PerceptionConfig) -> None:
 
 
 class PerceptionProcess:
-    """A `Perceive` callable (frame -> (features, world points)) backed by a child process."""
+    """A `Perceive` callable (frame -> (features, world points)) backed by `workers` child
+    processes; submit() / result() keep several frames in flight."""
 
-    def __init__(self, config: PerceptionConfig, start_timeout_s: float = 300.0) -> None:
+    def __init__(self, config: PerceptionConfig, workers: int = 1, start_timeout_s: float = 300.0) -> None:
+        if workers < 1:
+            raise FalhError(f"PerceptionProcess: workers must be >= 1, got {workers}")
         ctx = mp.get_context("spawn")  # no fork of a parent holding a simulator and torch threads
-        self._conn, child_conn = ctx.Pipe()
-        self._process = ctx.Process(target=_serve, args=(child_conn, config), name="falh-perception", daemon=True)
-        self._process.start()
-        child_conn.close()
+        self._children: list[tuple[object, object]] = []  # (connection, process)
+        self._in_flight: deque[int] = deque()  # child index of each submitted frame, in order
+        self._next = 0
         self._closed = False
-        if not self._conn.poll(start_timeout_s):
-            self.close()
-            raise PerceptionProcessError(f"perception process did not start within {start_timeout_s} s")
-        status, payload = self._receive()
-        if status != "ready":
-            raise PerceptionProcessError(f"perception process sent {status!r} before it was ready")
+        for i in range(workers):
+            conn, child_conn = ctx.Pipe()
+            process = ctx.Process(target=_serve, args=(child_conn, config), name=f"falh-perception-{i}", daemon=True)
+            process.start()
+            child_conn.close()
+            self._children.append((conn, process))
+        for i, (conn, _) in enumerate(self._children):
+            if not conn.poll(start_timeout_s):
+                self.close()
+                raise PerceptionProcessError(f"perception process {i} did not start within {start_timeout_s} s")
+            status, _ = self._receive(i)
+            if status != "ready":
+                self.close()
+                raise PerceptionProcessError(f"perception process {i} sent {status!r} before it was ready")
 
-    def _exited(self, exc: BaseException) -> PerceptionProcessError:
-        self._closed = True
-        self._process.join(timeout=5.0)
-        return PerceptionProcessError(f"perception process exited (code {self._process.exitcode}) without an answer "
+    @property
+    def workers(self) -> int:
+        return len(self._children)
+
+    @property
+    def in_flight(self) -> int:
+        return len(self._in_flight)
+
+    def _exited(self, i: int, exc: BaseException) -> PerceptionProcessError:
+        process = self._children[i][1]
+        process.join(timeout=5.0)
+        self.close()
+        return PerceptionProcessError(f"perception process {i} exited (code {process.exitcode}) without an answer "
                                       f"({type(exc).__name__})")
 
-    def _receive(self):
+    def _receive(self, i: int):
         try:
-            status, payload = self._conn.recv()
+            status, payload = self._children[i][0].recv()
         except (EOFError, OSError) as exc:
-            raise self._exited(exc) from exc
+            raise self._exited(i, exc) from exc
         if status == "error":
-            self._closed = True
-            self._process.join(timeout=5.0)
-            raise PerceptionProcessError(f"perception process failed:\n{payload}")
+            self.close()
+            raise PerceptionProcessError(f"perception process {i} failed:\n{payload}")
         return status, payload
 
-    def __call__(self, frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray]:
+    def submit(self, frame: RGBDFrame) -> None:
         if self._closed:
             raise FalhError("perception process is closed")
+        i = self._next
         try:
-            self._conn.send(frame)
+            self._children[i][0].send(frame)
         except OSError as exc:  # BrokenPipeError: the child is gone
-            raise self._exited(exc) from exc
-        _, (features, points) = self._receive()
+            raise self._exited(i, exc) from exc
+        self._in_flight.append(i)
+        self._next = (i + 1) % len(self._children)
+
+    def result(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (features, world points) of the oldest frame submitted and not yet returned."""
+        if not self._in_flight:
+            raise FalhError("PerceptionProcess.result: no frame in flight")
+        _, (features, points) = self._receive(self._in_flight.popleft())
         return features, points
 
+    def __call__(self, frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray]:
+        if self._in_flight:
+            raise FalhError("PerceptionProcess: frames still in flight; collect them with result() first")
+        self.submit(frame)
+        return self.result()
+
     def close(self) -> None:
-        if not self._closed and self._process.is_alive():
-            self._conn.send(None)
-        self._closed = True
-        self._process.join(timeout=10.0)
-        if self._process.is_alive():
-            self._process.kill()
-            self._process.join()
-        self._conn.close()
+        if not self._closed:
+            self._closed = True
+            for conn, process in self._children:
+                if process.is_alive():
+                    conn.send(None)
+        for conn, process in self._children:
+            process.join(timeout=10.0)
+            if process.is_alive():
+                process.kill()
+                process.join()
+            conn.close()
 
     def __enter__(self) -> "PerceptionProcess":
         return self

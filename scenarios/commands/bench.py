@@ -9,7 +9,7 @@ import argparse
 from dataclasses import dataclass
 from typing import Callable
 
-from scenarios.commands._args import non_negative_int
+from scenarios.commands._args import non_negative_int, positive_int
 
 NAME = "bench"
 HELP = "run a benchmark (memory, ...) and report its figures"
@@ -70,9 +70,17 @@ def _perception(args: argparse.Namespace) -> dict:
     from scenarios.bench_perception import BenchConfig, run_perception_bench
 
     name, perception = _perception_config(args)
-    result = run_perception_bench(BenchConfig(n_apartments=2, views_per_apartment=10, perception=perception))
+    result = run_perception_bench(BenchConfig(n_apartments=2, views_per_apartment=10, perception=perception),
+                                  workers=args.perception_workers)
     result["preset"] = name
     return result
+
+
+def _perception_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--perception-workers", type=positive_int, default=2, metavar="N",
+                        help="perception: processes taking frames in turn for the throughput figure `fps` "
+                             "(default 2, one per core of the 2-core target machine; 1 = one process only). "
+                             "`ms_per_frame` and `fps_one_process` are always one process")
 
 
 BENCHES: dict[str, Bench] = {
@@ -81,7 +89,8 @@ BENCHES: dict[str, Bench] = {
                      "vs grid shortest path, unreachable pairs", _planner, _planner_arguments),
     "retrieval": Bench("held-out renders: ap50, text top1/top3, paraphrase, image and novel-mesh top1, fps "
                        "(preset 'default' means the embedded models)", _retrieval, _retrieval_arguments),
-    "perception": Bench("masks + encoding per 424x240 frame: fps, ms_per_frame, masks_per_frame", _perception),
+    "perception": Bench("masks + encoding per 424x240 frame: fps (N processes), ms_per_frame and fps_one_process "
+                        "(one), masks_per_frame", _perception, _perception_arguments),
 }
 
 
