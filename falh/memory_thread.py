@@ -49,7 +49,7 @@ class ThreadStats:
 
 class MemoryThread:
     def __init__(self, memory: Memory, perceive: Perceive, queue_size: int | None = None, synchronous: bool = False,
-                 ordered: bool = False, read_timeout_s: float = 300.0) -> None:
+                 ordered: bool = False, flush_timeout_s: float = 300.0) -> None:
         self.memory = memory
         self._perceive = perceive
         self._queue_size = memory.config.queue_size if queue_size is None else queue_size
@@ -59,7 +59,9 @@ class MemoryThread:
             raise FalhError("MemoryThread: synchronous and ordered exclude each other (ordered runs a thread)")
         self.synchronous = synchronous
         self.ordered = ordered
-        self.read_timeout_s = read_timeout_s  # ordered snapshot(): how long a read waits for the backlog
+        # How long flush() (and an ordered snapshot()) waits for the backlog before it calls the
+        # thread stuck: a busy 2-core machine takes ~0.3 s a frame.
+        self.flush_timeout_s = flush_timeout_s
         self._queue: deque[RGBDFrame] = deque()
         self._cond = threading.Condition()
         self._error: BaseException | None = None
@@ -117,13 +119,14 @@ class MemoryThread:
         """A consistent view for queries; raises first if the thread has failed. Ordered: the view
         after every frame submitted so far."""
         if self.ordered:
-            self.flush(self.read_timeout_s)
+            self.flush()
         with self._cond:
             self._raise_if_failed()
         return self.memory.snapshot()
 
-    def flush(self, timeout_s: float = 30.0) -> None:
+    def flush(self, timeout_s: float | None = None) -> None:
         """Wait until every queued frame is processed (or the thread fails)."""
+        timeout_s = self.flush_timeout_s if timeout_s is None else timeout_s
         deadline = time.monotonic() + timeout_s
         with self._cond:
             while (self._queue or self._busy) and self._error is None:

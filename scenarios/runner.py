@@ -432,7 +432,7 @@ class EpisodeRunner:
         outcome.time_s = session.sim_time - t0
         outcome.candidates_visited = len(visits)
         if self.thread.ordered:
-            self.thread.flush(self.thread.read_timeout_s)  # the memory as synchronous mode has it now
+            self.thread.flush()  # the memory as synchronous mode has it now
         outcome.memory_bytes = self.memory.nbytes
         outcome.perception_fps = self.thread.stats.ingest_hz
         outcome.reason = reason
