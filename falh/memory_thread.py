@@ -29,6 +29,13 @@ from falh.memory import Memory, MemorySnapshot
 Perceive = Callable[[RGBDFrame], "np.ndarray | tuple[np.ndarray, np.ndarray]"]
 
 
+def perceive_with(pipeline, frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray]:
+    """A PerceptionPipeline's features for the frame (equation 2's F_t) and each mask's world
+    point from the frame's depth: what the memory stores, in this process or a perception child."""
+    result = pipeline(frame)
+    return result.features, mask_points_world(result.masks, frame.depth, frame.K, frame.T_world_cam)
+
+
 class MemoryThreadError(RuntimeError):
     """The memory thread stopped on an exception; the original is the __cause__. A RuntimeError,
     not a FalhError: frames are validated before queueing, so this is a backend failure or a bug."""
@@ -77,14 +84,8 @@ class MemoryThread:
 
     @classmethod
     def from_pipeline(cls, memory: Memory, pipeline, **kwargs) -> "MemoryThread":
-        """Feed the memory with a PerceptionPipeline's features (equation 2's F_t) and each mask's
-        world point from the frame's depth."""
-
-        def perceive(frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray]:
-            result = pipeline(frame)
-            return result.features, mask_points_world(result.masks, frame.depth, frame.K, frame.T_world_cam)
-
-        return cls(memory, perceive, **kwargs)
+        """Feed the memory with a PerceptionPipeline's output (`perceive_with`), in this process."""
+        return cls(memory, lambda frame: perceive_with(pipeline, frame), **kwargs)
 
     # ---- owner side --------------------------------------------------------------------
     def _raise_if_failed(self) -> None:
@@ -123,6 +124,13 @@ class MemoryThread:
         with self._cond:
             self._raise_if_failed()
         return self.memory.snapshot()
+
+    @property
+    def memory_bytes(self) -> int:
+        """The memory's resident bytes as a reader sees them (ordered: after every frame submitted)."""
+        if self.ordered:
+            self.flush()
+        return self.memory.nbytes
 
     def flush(self, timeout_s: float | None = None) -> None:
         """Wait until every queued frame is processed (or the thread fails)."""

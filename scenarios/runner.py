@@ -431,9 +431,7 @@ class EpisodeRunner:
         outcome.stopped = True
         outcome.time_s = session.sim_time - t0
         outcome.candidates_visited = len(visits)
-        if self.thread.ordered:
-            self.thread.flush()  # the memory as synchronous mode has it now
-        outcome.memory_bytes = self.memory.nbytes
+        outcome.memory_bytes = self.thread.memory_bytes
         outcome.perception_fps = self.thread.stats.ingest_hz
         outcome.reason = reason
         # Score against where the target is now (a during-query event may have moved it).

@@ -3,7 +3,7 @@
 A simulator (pybullet) holds the GIL while it renders and steps physics, so a perception thread
 beside it gets no second core; a process does. Each child builds its own PerceptionPipeline from
 the same config and answers one frame at a time with the frame's features and each mask's world
-point, i.e. what `MemoryThread.from_pipeline` computes in-process, bit for bit (same code, same
+point (`perceive_with`, what `MemoryThread.from_pipeline` computes in-process), bit for bit (same code, same
 one torch thread). With several children, frames go to them in turn and results come back in
 the order the frames were submitted. A child that fails or dies raises in the caller, with the
 child's traceback.
@@ -19,7 +19,7 @@ import numpy as np
 from falh.config import PerceptionConfig
 from falh.errors import FalhError
 from falh.frames import RGBDFrame
-from falh.geometry import mask_points_world
+from falh.memory_thread import perceive_with
 
 
 class PerceptionProcessError(RuntimeError):
@@ -40,8 +40,7 @@ def _serve(conn, config: PerceptionConfig) -> None:
         if frame is None:
             return
         try:
-            result = pipeline(frame)
-            reply = ("ok", (result.features, mask_points_world(result.masks, frame.depth, frame.K, frame.T_world_cam)))
+            reply = ("ok", perceive_with(pipeline, frame))
         except BaseException:  # noqa: BLE001 - reported to the parent, which raises it
             conn.send(("error", traceback.format_exc()))
             return

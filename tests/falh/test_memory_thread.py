@@ -187,6 +187,12 @@ def test_ordered_reads_see_every_frame_submitted_before_them():
             reference.submit(frame)
     expected = {e.key: (e.stamp, e.features.tobytes()) for e in memory.snapshot().entries}
     assert {e.key: (e.stamp, e.features.tobytes()) for e in seen.entries} == expected
+    release.clear()
+    threading.Timer(0.2, release.set).start()
+    thread.submit(frames(13)[-1])  # held in the thread until the timer fires
+    with MemoryThread(memory, stamped_features, synchronous=True) as reference:
+        reference.submit(frames(13)[-1])
+    assert thread.memory_bytes == memory.nbytes  # the read waited for the 13th frame
     thread.close()
     with pytest.raises(FalhError, match="exclude"):
         MemoryThread(Memory(MemoryConfig(), DIM), stamped_features, synchronous=True, ordered=True)
