@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import cv2
 import numpy as np
@@ -294,37 +295,40 @@ def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, traini
                             SPLIT_TRAIN if training else SPLIT_SEEN, seed)
 
 
-def crops_from_pipeline_masks(seed: int, n_views: int, out: CropSet, augment_cfg: AugmentConfig, segment,
+# How a mask pass sees a rendered view: [(masks, their crops)], one entry per look (e.g. the
+# clean render and the same render through the robot's sensor model).
+MaskLooks = Callable[[SimView], list[tuple[np.ndarray, list[np.ndarray]]]]
+
+
+def crops_from_pipeline_masks(seed: int, n_views: int, out: CropSet, augment_cfg: AugmentConfig, looks: MaskLooks,
                               view_cfg: ViewConfig = ViewConfig(), min_majority: float = 0.5) -> None:
-    """Training crops cut the way the pipeline cuts them: the box of each of its own masks on a
-    training view (segment: RGBDFrame -> masks), labelled by the instance holding >= min_majority
-    of the mask (an object, a furniture piece, or walls/floor as background). Masks with no such
-    majority are not used. The scene gets the augmented pass's recolouring and procedural objects."""
+    """Training crops cut the way the pipeline cuts them: each of its own masks on a training view,
+    labelled by the instance holding >= min_majority of the mask (an object, a furniture piece,
+    or walls/floor as background). Masks with no such majority are not used. The scene gets the
+    augmented pass's recolouring and procedural objects."""
     rng = np.random.default_rng([seed, 79])
     with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
         recoloured = recolour_objects(apt, augment_cfg.recolour_prob, rng)
         add_procedural_objects(apt, augment_cfg.procedural_objects, rng)
         records = {o.body_id: o for o in apt.registry}
         furniture = furniture_bodies(apt)
-        for i, view in enumerate(views_of(apt, rng, n_views, augment_cfg.targeted_fraction, view_cfg)):
-            masks = segment(view.frame(float(i)))
-            for m in masks:
-                ids, counts = np.unique(view.body_ids[m], return_counts=True)
-                k = int(np.argmax(counts))
-                if counts[k] < min_majority * counts.sum():
-                    continue
-                body = int(ids[k])
-                ys, xs = np.nonzero(m)
-                crop = view.rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
-                rec = records.get(body)
-                if rec is not None:
-                    if (rec.category, rec.variant) in NOVEL_MESH_VARIANTS:
+        for view in views_of(apt, rng, n_views, augment_cfg.targeted_fraction, view_cfg):
+            for masks, crops in looks(view):
+                for m, crop in zip(masks, crops):
+                    ids, counts = np.unique(view.body_ids[m], return_counts=True)
+                    k = int(np.argmax(counts))
+                    if counts[k] < min_majority * counts.sum():
                         continue
-                    out.add(augment(crop, rng), rec.category, recoloured.get(body, rec.colour), rec.variant, SPLIT_TRAIN, seed)
-                elif body in furniture:
-                    out.add(augment(crop, rng), furniture[body], None, "furniture", SPLIT_TRAIN, seed)
-                else:
-                    out.add(augment(crop, rng), BACKGROUND, None, BACKGROUND, SPLIT_TRAIN, seed)
+                    body = int(ids[k])
+                    rec = records.get(body)
+                    if rec is not None:
+                        if (rec.category, rec.variant) in NOVEL_MESH_VARIANTS:
+                            continue
+                        out.add(augment(crop, rng), rec.category, recoloured.get(body, rec.colour), rec.variant, SPLIT_TRAIN, seed)
+                    elif body in furniture:
+                        out.add(augment(crop, rng), furniture[body], None, "furniture", SPLIT_TRAIN, seed)
+                    else:
+                        out.add(augment(crop, rng), BACKGROUND, None, BACKGROUND, SPLIT_TRAIN, seed)
 
 
 def add_novel_mesh_objects(apt: Apartment) -> list[str]:

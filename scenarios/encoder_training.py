@@ -14,7 +14,9 @@ import hashlib
 import json
 import time
 from dataclasses import asdict, dataclass, field, replace
+from functools import lru_cache
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
@@ -23,11 +25,14 @@ from falh.models.config import DEFAULT_HEAD, ModelsConfig
 from falh.models.embedded import BACKBONE_DIM, TUNED_PREFIX, EfficientNetBackbone, MiniLMTextEncoder
 from falh.models.weights import load_npz, save_npz
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
-                                    AugmentConfig, CropDataConfig, CropSet, crops_from_apartment, crops_from_pipeline_masks)
+                                    AugmentConfig, CropDataConfig, CropSet, MaskLooks, crops_from_apartment, crops_from_pipeline_masks)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
 from robot_sim.errors import SimError
 from scenarios.errors import ScenarioError
 from robot_sim.world.assets import CATEGORIES, COLOURS
+
+if TYPE_CHECKING:
+    from falh.perception.pipeline import PerceptionPipeline
 
 DATA_VERSION = 4
 
@@ -46,6 +51,9 @@ class TrainConfig:
     # the pipeline's own masks, labelled by majority instance, so training sees the bench's input.
     n_mask_apartments: int = 40
     mask_views: int = 20
+    # How the mask pass segments and cuts (MASK_PASSES): "session-3" reproduces the committed head;
+    # "clean-and-sensor" cuts today's pipeline's masks of each view, clean and through the D435i model.
+    mask_pass: str = "session-3"
     crop_size_px: int = ModelsConfig.crop_size_px
     hidden: int = 512  # 0 = a linear head
     # 10 epochs with weight decay 0.05 and input dropout 0.4: train top-1 0.86 instead of 0.99
@@ -83,6 +91,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.tune_from_block <= 15:  # EfficientNet-Lite0 has MBConv blocks 0-15
             raise ScenarioError(f"train-encoder: tune_from_block must be in [0, 15], got {self.tune_from_block}")
+        if self.mask_pass not in MASK_PASSES:
+            raise ScenarioError(f"train-encoder: unknown mask pass {self.mask_pass!r}; valid: {', '.join(sorted(MASK_PASSES))}")
         if self.tune_lr <= 0:
             raise ScenarioError(f"train-encoder: tune_lr must be > 0, got {self.tune_lr}")
 
@@ -96,7 +106,7 @@ def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "pla
     if kind != "plain":
         fields["augment"] = asdict(cfg.augment)
     if kind == "masks":
-        fields["masks"] = {"views": cfg.mask_views, "perception": "embedded-default"}
+        fields["masks"] = _mask_pass_key(cfg)
     payload = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -112,21 +122,69 @@ def _apartments(cfg: TrainConfig) -> list[tuple[int, bool, str]]:
             + [(s, False, "plain") for s in VALIDATION_SEEDS[: cfg.n_val_apartments]])
 
 
-_SEGMENT = []
+def _box_crop(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    ys, xs = np.nonzero(mask)
+    return rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
 
 
-def _segmenter():
-    """The default pipeline's segmentation (no encoding), built once."""
-    if not _SEGMENT:
-        from falh.config import EMBEDDED_PERCEPTION
-        from falh.perception.pipeline import PerceptionPipeline
+@lru_cache(maxsize=None)
+def _pipeline(**overrides) -> "PerceptionPipeline":
+    """The default pipeline with overrides, built once per process (the mask passes only segment)."""
+    from falh.config import EMBEDDED_PERCEPTION
+    from falh.perception.pipeline import PerceptionPipeline
 
-        # Without the adjacent-fragment unions and the depth median: the committed head's mask pass
-        # was rendered before they existed, and the cache key below names this segmentation.
-        pipeline = PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, pair_union_max_fraction=0.0,
-                                                          depth_median_px=0))
-        _SEGMENT.append(lambda frame: pipeline.segment(frame).masks)
-    return _SEGMENT[0]
+    return PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, **overrides))
+
+
+def _session3_looks(seed: int) -> MaskLooks:
+    """The committed head's mask pass: clean renders, box crops, the segmentation of session 3
+    (before the adjacent-fragment unions and the depth median), which its cache key names."""
+    pipeline = _pipeline(pair_union_max_fraction=0.0, depth_median_px=0)
+
+    def looks(view):
+        masks = pipeline.segment(view.frame()).masks
+        return [(masks, [_box_crop(view.rgb, m) for m in masks])]
+    return looks
+
+
+def _clean_and_sensor_looks(seed: int) -> MaskLooks:
+    """Each view twice, as the default pipeline sees it: the clean render (the benchmark's input,
+    small masks cut with context) and the render through the robot's D435i model, segmented with
+    the sensor's noise known (the closed loop's input)."""
+    from robot_sim.robot.camera import D435iCamera, D435iConfig
+
+    sensor_cfg = D435iConfig()
+    sensor = D435iCamera(-1, sensor_cfg, np.random.default_rng([seed, 81]))  # no client: it only adds noise
+    clean, noisy = _pipeline(), _pipeline(depth_noise_k=sensor_cfg.depth_noise_k)
+
+    def looks(view):
+        frame = view.frame()
+        rgb, depth = sensor.apply_sensor_model(view.rgb, view.depth)
+        noisy_frame = replace(frame, rgb=rgb, depth=depth)
+        out = []
+        for pipeline, f in ((clean, frame), (noisy, noisy_frame)):
+            masks = pipeline.segment(f).masks
+            out.append((masks, pipeline.crops(f, masks)))
+        return out
+    return looks
+
+
+# Mask passes by name: seed -> how each training view is segmented and cut into crops.
+MASK_PASSES: dict[str, Callable[[int], MaskLooks]] = {
+    "session-3": _session3_looks,
+    "clean-and-sensor": _clean_and_sensor_looks,
+}
+
+
+def _mask_pass_key(cfg: TrainConfig) -> dict:
+    if cfg.mask_pass == "session-3":
+        return {"views": cfg.mask_views, "perception": "embedded-default"}  # the committed head's cache
+    from falh.config import EMBEDDED_PERCEPTION
+    from robot_sim.robot.camera import D435iConfig
+
+    return {"views": cfg.mask_views, "pass": cfg.mask_pass,
+            "perception": json.loads(json.dumps(asdict(EMBEDDED_PERCEPTION), default=str)),
+            "sensor": json.loads(json.dumps(asdict(D435iConfig()), default=str))}
 
 
 def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path, kind: str = "plain") -> dict[str, np.ndarray]:
@@ -137,7 +195,7 @@ def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path
         return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
     if kind == "masks":
-        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, _segmenter())
+        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, MASK_PASSES[cfg.mask_pass](seed))
     else:
         crops_from_apartment(seed, cfg.data, crops, training, augment_cfg=cfg.augment if kind == "augmented" else None)
     arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),
@@ -550,7 +608,7 @@ def run_training(cfg: TrainConfig, cache_dir: Path, out_path: Path = DEFAULT_HEA
     report = {
         "seed": cfg.seed, "train_crops": int(train.sum()), "val_crops": int(seen.sum()), "novel_mesh_crops": int(novel.sum()),
         "train_apartments": cfg.n_train_apartments, "augment_apartments": cfg.n_augment_apartments,
-        "mask_apartments": cfg.n_mask_apartments,
+        "mask_apartments": cfg.n_mask_apartments, "mask_pass": cfg.mask_pass,
         "ensemble": cfg.ensemble, "epochs": cfg.epochs, "tune_from_block": cfg.tune_from_block, "skipped_seeds": skipped, "texts": len(texts), "train_top1": round(train_metrics.get("top1", float("nan")), 4),
         "val_top1": round(val_seen.get("top1", float("nan")), 4), "val_top3": round(val_seen.get("top3", float("nan")), 4),
         "val_colour_top1": round(val_seen.get("colour_top1", float("nan")), 4),

@@ -81,10 +81,14 @@ class PerceptionPipeline:
     def feature_dim(self) -> int:
         return self.image_encoder.dim
 
-    def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
+    def crops(self, frame: RGBDFrame, masks: np.ndarray) -> list[np.ndarray]:
+        """What the encoder sees of each mask (the head's training cuts its mask pass this way too)."""
         cfg = self.config
         context = cfg.crop_context if cfg.depth_noise_k == 0 else 0.0
-        crops = [tight_crop(frame.rgb, m, context, cfg.crop_context_below_px) for m in masks]
+        return [tight_crop(frame.rgb, m, context, cfg.crop_context_below_px) for m in masks]
+
+    def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
+        crops = self.crops(frame, masks)
         features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
         return check_features(features, len(crops), self.feature_dim, "image encoder")
 

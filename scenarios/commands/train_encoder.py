@@ -10,7 +10,7 @@ from pathlib import Path
 from falh.models.config import DEFAULT_HEAD
 from scenarios.commands._args import non_negative_int
 from scenarios.encoder_data import CropDataConfig
-from scenarios.encoder_training import TrainConfig, run_training
+from scenarios.encoder_training import MASK_PASSES, TrainConfig, run_training
 
 NAME = "train-encoder"
 HELP = "train the default image encoder's projection head on crops rendered from the asset library"
@@ -25,6 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="training apartments also rendered in the augmented pass (recoloured objects, procedural stand-ins)")
     p.add_argument("--mask-apartments", type=non_negative_int, default=d.n_mask_apartments,
                    help="training apartments also rendered as crops of the pipeline's own masks")
+    p.add_argument("--mask-pass", choices=sorted(MASK_PASSES), default=d.mask_pass,
+                   help="how the mask pass segments and cuts its views (session-3 reproduces the committed head)")
     p.add_argument("--val-apartments", type=non_negative_int, default=d.n_val_apartments, help="validation apartments")
     p.add_argument("--views", type=non_negative_int, default=CropDataConfig.views_per_apartment, help="views per apartment")
     p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
@@ -42,6 +44,6 @@ def run(args: argparse.Namespace) -> dict:
     cfg = TrainConfig(seed=args.seed, n_train_apartments=args.train_apartments, n_val_apartments=args.val_apartments,
                       data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views), epochs=args.epochs,
                       hidden=args.hidden, n_augment_apartments=args.augment_apartments,
-                      n_mask_apartments=args.mask_apartments, ensemble=max(1, args.ensemble),
+                      n_mask_apartments=args.mask_apartments, mask_pass=args.mask_pass, ensemble=max(1, args.ensemble),
                       tune_from_block=args.tune_from_block, tune_lr=args.tune_lr)
     return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
