@@ -392,8 +392,6 @@ class EpisodeRunner:
             if self._check_view(cand, pose, encoded, visit, search_end, deadline, looked, checked, possible) == "timeout":
                 reason = visit["status"]
                 break
-            if possible and possible[-1][1] is visit and possible[-1][0].confident and not self.config.confident_unless_outranked:
-                break
             if visit["status"] != "looked":
                 reason = visit["status"]
         else:
