@@ -24,6 +24,7 @@ from falh.config import PerceptionConfig
 from falh.models.config import DEFAULT_HEAD, ModelsConfig
 from falh.models.embedded import BACKBONE_DIM, TUNED_PREFIX, EfficientNetBackbone, MiniLMTextEncoder
 from falh.models.weights import load_npz, save_npz
+from falh.perception.crops import tight_crop
 from scenarios.encoder_data import (NOVEL_MESH_VARIANTS, SPLIT_NOVEL, SPLIT_SEEN, SPLIT_TRAIN, TRAIN_SEEDS, VALIDATION_SEEDS,
                                     AugmentConfig, CropDataConfig, CropSet, MaskLooks, crops_from_apartment, crops_from_pipeline_masks)
 from scenarios.encoder_texts import BACKGROUND, TrainText, training_texts
@@ -106,7 +107,7 @@ def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "pla
     if kind != "plain":
         fields["augment"] = asdict(cfg.augment)
     if kind == "masks":
-        fields["masks"] = _mask_pass_key(cfg)
+        fields["masks"] = {"views": cfg.mask_views, **MASK_PASSES[cfg.mask_pass].cache_fields()}
     payload = json.dumps(fields, sort_keys=True)
     return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
@@ -120,11 +121,6 @@ def _apartments(cfg: TrainConfig) -> list[tuple[int, bool, str]]:
             + [(s, True, "augmented") for s in TRAIN_SEEDS[: cfg.n_augment_apartments]]
             + [(s, True, "masks") for s in TRAIN_SEEDS[: cfg.n_mask_apartments]]
             + [(s, False, "plain") for s in VALIDATION_SEEDS[: cfg.n_val_apartments]])
-
-
-def _box_crop(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    ys, xs = np.nonzero(mask)
-    return rgb[ys.min():ys.max() + 1, xs.min():xs.max() + 1]
 
 
 @lru_cache(maxsize=None)
@@ -143,7 +139,7 @@ def _session3_looks(seed: int) -> MaskLooks:
 
     def looks(view):
         masks = pipeline.segment(view.frame()).masks
-        return [(masks, [_box_crop(view.rgb, m) for m in masks])]
+        return [(masks, [tight_crop(view.rgb, m) for m in masks])]
     return looks
 
 
@@ -169,22 +165,24 @@ def _clean_and_sensor_looks(seed: int) -> MaskLooks:
     return looks
 
 
-# Mask passes by name: seed -> how each training view is segmented and cut into crops.
-MASK_PASSES: dict[str, Callable[[int], MaskLooks]] = {
-    "session-3": _session3_looks,
-    "clean-and-sensor": _clean_and_sensor_looks,
-}
+@dataclass(frozen=True)
+class MaskPass:
+    looks: Callable[[int], MaskLooks]  # apartment seed -> how each of its views is segmented and cut
+    cache_fields: Callable[[], dict]  # what the pass's crops depend on, for the cache key
 
 
-def _mask_pass_key(cfg: TrainConfig) -> dict:
-    if cfg.mask_pass == "session-3":
-        return {"views": cfg.mask_views, "perception": "embedded-default"}  # the committed head's cache
+def _current_pipeline_fields() -> dict:
     from falh.config import EMBEDDED_PERCEPTION
     from robot_sim.robot.camera import D435iConfig
 
-    return {"views": cfg.mask_views, "pass": cfg.mask_pass,
-            "perception": json.loads(json.dumps(asdict(EMBEDDED_PERCEPTION), default=str)),
+    return {"pass": "clean-and-sensor", "perception": json.loads(json.dumps(asdict(EMBEDDED_PERCEPTION), default=str)),
             "sensor": json.loads(json.dumps(asdict(D435iConfig()), default=str))}
+
+
+MASK_PASSES: dict[str, MaskPass] = {
+    "session-3": MaskPass(_session3_looks, lambda: {"perception": "embedded-default"}),  # the committed head's cache
+    "clean-and-sensor": MaskPass(_clean_and_sensor_looks, _current_pipeline_fields),
+}
 
 
 def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path, kind: str = "plain") -> dict[str, np.ndarray]:
@@ -195,7 +193,7 @@ def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path
         return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
     if kind == "masks":
-        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, MASK_PASSES[cfg.mask_pass](seed))
+        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, MASK_PASSES[cfg.mask_pass].looks(seed))
     else:
         crops_from_apartment(seed, cfg.data, crops, training, augment_cfg=cfg.augment if kind == "augmented" else None)
     arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),

@@ -27,7 +27,7 @@ def test_clean_and_sensor_pass_cuts_each_view_as_the_pipeline_sees_it():
     seed = TRAIN_SEEDS[0]
     with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:
         view = next(iter(views_of(apt, np.random.default_rng(3), 1, 1.0, ViewConfig())))
-    (clean_masks, clean_crops), (noisy_masks, noisy_crops) = MASK_PASSES["clean-and-sensor"](seed)(view)
+    (clean_masks, clean_crops), (noisy_masks, noisy_crops) = MASK_PASSES["clean-and-sensor"].looks(seed)(view)
     assert len(clean_masks) == len(clean_crops) > 0 and len(noisy_masks) == len(noisy_crops) > 0
     small = 0
     for masks, crops, small_get_context in ((clean_masks, clean_crops, True), (noisy_masks, noisy_crops, False)):
@@ -42,5 +42,5 @@ def test_clean_and_sensor_pass_cuts_each_view_as_the_pipeline_sees_it():
     x0, y0, x1, y1 = mask_bbox(noisy_masks[0])
     assert not np.array_equal(noisy_crops[0], view.rgb[y0:y1, x0:x1])
     labelled = CropSet.empty()
-    crops_from_pipeline_masks(seed, 1, labelled, AugmentConfig(), MASK_PASSES["clean-and-sensor"](seed))
+    crops_from_pipeline_masks(seed, 1, labelled, AugmentConfig(), MASK_PASSES["clean-and-sensor"].looks(seed))
     assert len(labelled) > 0 and all(c.size for c in labelled.crops)
