@@ -29,15 +29,15 @@ def test_clean_and_sensor_pass_cuts_each_view_as_the_pipeline_sees_it():
         view = next(iter(views_of(apt, np.random.default_rng(3), 1, 1.0, ViewConfig())))
     (clean_masks, clean_crops), (noisy_masks, noisy_crops) = MASK_PASSES["clean-and-sensor"].looks(seed)(view)
     assert len(clean_masks) == len(clean_crops) > 0 and len(noisy_masks) == len(noisy_crops) > 0
-    small = 0
+    small = {True: 0, False: 0}
     for masks, crops, small_get_context in ((clean_masks, clean_crops, True), (noisy_masks, noisy_crops, False)):
         for m, crop in zip(masks, crops):
             x0, y0, x1, y1 = mask_bbox(m)
             box = (y1 - y0, x1 - x0)
             if 10 <= max(box) < 40 and 0 < x0 and x1 < m.shape[1] and 0 < y0 and y1 < m.shape[0]:
                 assert (crop.shape[:2] > np.array(box)).all() == small_get_context
-                small += 1
-    assert small >= 2
+                small[small_get_context] += 1
+    assert small[True] >= 1 and small[False] >= 1  # both looks had small masks to check
     # the sensor look is cut from the noisy colour image, not the clean render
     x0, y0, x1, y1 = mask_bbox(noisy_masks[0])
     assert not np.array_equal(noisy_crops[0], view.rgb[y0:y1, x0:x1])
