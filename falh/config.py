@@ -27,7 +27,8 @@ class PerceptionConfig:
     # doubles ("test-*") are only for unit tests, through the "test-doubles" preset.
     box_proposer: str = "rgbd-islands"
     box_segmenter: str = "depth-box-refine"
-    full_segmenter: str = "rgbd-colour-geometric"
+    # The colour-geometric source plus the learned objectness map's regions (falh/models/objectness.py).
+    full_segmenter: str = "rgbd-colour-geometric-objectness"
     image_encoder: str = "effnet-lite0-minilm"
     text_encoder: str = "minilm-l6"
     detector: str = "encoder-scored"

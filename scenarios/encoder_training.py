@@ -134,8 +134,9 @@ def _pipeline(**overrides) -> "PerceptionPipeline":
 
 def _session3_looks(seed: int) -> MaskLooks:
     """The committed head's mask pass: clean renders, box crops, the segmentation of session 3
-    (before the adjacent-fragment unions and the depth median), which its cache key names."""
-    pipeline = _pipeline(pair_union_max_fraction=0.0, depth_median_px=0)
+    (before the adjacent-fragment unions, the depth median and the objectness map), which its
+    cache key names."""
+    pipeline = _pipeline(pair_union_max_fraction=0.0, depth_median_px=0, full_segmenter="rgbd-colour-geometric")
 
     def looks(view):
         masks = pipeline.segment(view.frame()).masks

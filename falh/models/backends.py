@@ -29,6 +29,7 @@ IMAGE_ENCODERS.register("effnet-lite0-minilm", _embedded("EfficientNetMiniLMImag
 BOX_PROPOSERS.register("rgbd-islands", _module("geometric", "GeometricBoxProposer"))
 BOX_SEGMENTERS.register("depth-box-refine", _module("geometric", "DepthBoxSegmenter"))
 FULL_SEGMENTERS.register("rgbd-colour-geometric", _module("geometric", "ColourGeometricSegmenter"))
+FULL_SEGMENTERS.register("rgbd-colour-geometric-objectness", _module("geometric", "ObjectnessColourGeometricSegmenter"))
 DETECTORS.register("encoder-scored", _module("detector", "EncoderScoredDetector"))
 # Real models from local checkpoints (or hub names when the network allows); see docs/models.md.
 IMAGE_ENCODERS.register("clip-hf", _module("hf", "HFClipImageEncoder"))

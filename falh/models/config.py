@@ -10,6 +10,7 @@ from falh.errors import FalhError
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 DEFAULT_HEAD = WEIGHTS_DIR / "effnet_lite0_minilm_head.npz"
+DEFAULT_OBJECTNESS = WEIGHTS_DIR / "objectness_unet.npz"
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,11 @@ class ModelsConfig:
     # the reported 0-3): 15.3 -> 9.4 masks per frame, and retrieval no worse (top-3 0.756 ->
     # 0.775: fewer distractors). 0 keeps everything.
     min_region_score: float = 0.05
+    # The objectness map of the full-image source "rgbd-colour-geometric-objectness", trained by
+    # `falh-sim train-objectness` (committed). Empty = the committed file.
+    objectness_path: str = ""
+    # Pixels above this p(object) form the map's regions.
+    objectness_threshold: float = 0.5
     # torch intra-op threads. 1, although the target machine has 2 cores: the simulator, the
     # memory thread and other processes share them, and an oversubscribed 2-thread torch spins
     # (measured at load 5 on 2 cores: 126 ms to encode a frame's crops with 1 thread, 1410 ms with 2).
@@ -53,12 +59,17 @@ class ModelsConfig:
             raise FalhError(f"perception.models.crop_size_px must be in [32, 512], got {self.crop_size_px}")
         if not 0.0 <= self.min_region_score <= 1.0:
             raise FalhError(f"perception.models.min_region_score must be in [0, 1], got {self.min_region_score}")
+        if not 0.0 < self.objectness_threshold < 1.0:
+            raise FalhError(f"perception.models.objectness_threshold must be in (0, 1), got {self.objectness_threshold}")
         if self.torch_threads < 1:
             raise FalhError("perception.models.torch_threads must be >= 1")
         if self.text_cache_size < 0:
             raise FalhError("perception.models.text_cache_size must be >= 0")
         if self.device not in ("cpu", "cuda"):
             raise FalhError(f"perception.models.device must be 'cpu' or 'cuda', got {self.device!r}")
+
+    def objectness_weights(self) -> Path:
+        return Path(self.objectness_path) if self.objectness_path else DEFAULT_OBJECTNESS
 
     def head_path(self) -> Path:
         return Path(self.image_head_path) if self.image_head_path else DEFAULT_HEAD

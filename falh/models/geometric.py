@@ -547,7 +547,7 @@ def objectness(mask_area: int, bbox_w: int, bbox_h: int, touches_border: bool) -
     return float(score * (0.6 if touches_border else 1.0))
 
 
-def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0) -> float:
+def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: int = 0, flat_penalty: bool = True) -> float:
     """How much a region looks like a household object in 3-D, from depth alone (no category
     list): (a) size: objects measure ~3-70 cm (5-95 % extent of their points); much larger is
     furniture or structure, much smaller a plane's ragged border; (b) shape: objects are curved
@@ -574,7 +574,7 @@ def geometric_prior(geometry: FrameGeometry, mask: np.ndarray, x: int = 0, y: in
     else:
         prior = 1.0
     normals = normals[np.abs(normals).sum(1) > 0]
-    if len(normals) >= 8:
+    if flat_penalty and len(normals) >= 8:
         median = np.median(normals, axis=0)
         median /= max(float(np.linalg.norm(median)), 1e-9)
         flat = float(np.mean(normals @ median > FLAT_COS))
@@ -724,3 +724,50 @@ class ColourGeometricSegmenter:
         if not masks:
             return empty
         return MaskSet(np.stack(masks), np.array(scores))
+
+
+# Regions of the learned objectness map (falh/models/objectness.py) score like colour regions:
+# half their shape score times the 3-D prior, so box masks keep precedence in equation (1).
+OBJECTNESS_WEIGHT = 0.5
+# The flatness penalty of geometric_prior is for regions nothing else vouches for; the map
+# vouches for its own (a plate, a remote or a book lying flat is one flat face).
+OBJECTNESS_FLAT_PENALTY = False
+
+
+class ObjectnessColourGeometricSegmenter(ColourGeometricSegmenter):
+    """The colour-geometric source plus the connected regions of a learned objectness map, cut at
+    depth edges: objects that touch a shelf's frame or a table's edge form one non-planar island
+    with it, and flat ones lie inside the plane under them, so neither geometry nor colour
+    separates them; a map trained to tell things from structure does."""
+
+    def __init__(self, config: PerceptionConfig) -> None:
+        super().__init__(config)
+        from falh.models.objectness import ObjectnessMap
+
+        self.threshold = config.models.objectness_threshold
+        self.objectness = ObjectnessMap(config.models.objectness_weights(), config.models.torch_threads)
+
+    def segment(self, frame: RGBDFrame) -> MaskSet:
+        base = super().segment(frame)
+        geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
+        if geometry.empty:
+            return base
+        h, w = frame.shape
+        region = (self.objectness(frame) > self.threshold) & geometry.valid & ~geometry.edges
+        region[:BORDER_PX, :] = region[-BORDER_PX:, :] = False
+        region[:, :BORDER_PX] = region[:, -BORDER_PX:] = False
+        count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
+        masks, scores = [], []
+        for label in range(1, count):
+            x, y, bw, bh, area = (int(v) for v in stats[label])
+            shape_score = _region_objectness(x, y, bw, bh, area, (h, w), self.min_area)
+            if shape_score is None:
+                continue
+            score = OBJECTNESS_WEIGHT * shape_score * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y,
+                                                                      OBJECTNESS_FLAT_PENALTY)
+            if score >= self.min_score:
+                masks.append(comp == label)
+                scores.append(score)
+        if not masks:
+            return base
+        return MaskSet(np.concatenate([base.masks, np.stack(masks)]), np.concatenate([base.scores, np.asarray(scores)]))

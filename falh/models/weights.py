@@ -12,9 +12,9 @@ from falh.errors import FalhError
 TRAIN_HINT = "reproduce it with `falh-sim train-encoder` (see docs/models.md)"
 
 
-def load_npz(path: Path, required: tuple[str, ...], what: str) -> dict[str, np.ndarray]:
+def load_npz(path: Path, required: tuple[str, ...], what: str, hint: str = TRAIN_HINT) -> dict[str, np.ndarray]:
     if not path.is_file():
-        raise FalhError(f"{what}: weights file {path} not found; {TRAIN_HINT}")
+        raise FalhError(f"{what}: weights file {path} not found; {hint}")
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
@@ -22,7 +22,7 @@ def load_npz(path: Path, required: tuple[str, ...], what: str) -> dict[str, np.n
         raise FalhError(f"{what}: cannot read weights file {path}: {exc}") from exc
     missing = [k for k in required if k not in arrays]
     if missing:
-        raise FalhError(f"{what}: weights file {path} lacks arrays {missing}; {TRAIN_HINT}")
+        raise FalhError(f"{what}: weights file {path} lacks arrays {missing}; {hint}")
     return arrays
 
 
