@@ -654,6 +654,29 @@ class DepthBoxSegmenter:
         return masks
 
 
+# Full-image regions score at half their shape and 3-D prior, so box masks keep precedence in
+# equation (1).
+COLOUR_REGION_WEIGHT = 0.5
+
+
+def scored_regions(region: np.ndarray, geometry: FrameGeometry, min_area: int, min_score: float, weight: float,
+                   flat_penalty: bool = True) -> list[tuple[np.ndarray, float]]:
+    """The 4-connected components of a candidate map that can be objects, with their scores
+    (weight x pixel shape x 3-D prior), those below min_score dropped."""
+    h, w = region.shape
+    count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
+    out = []
+    for label in range(1, count):
+        x, y, bw, bh, area = (int(v) for v in stats[label])
+        shape_score = _region_objectness(x, y, bw, bh, area, (h, w), min_area)
+        if shape_score is None:
+            continue
+        score = weight * shape_score * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y, flat_penalty)
+        if score >= min_score:
+            out.append((comp == label, score))
+    return out
+
+
 class ColourGeometricSegmenter:
     """Full-image source: colour regions split by depth edges, over non-plane pixels and raised
     horizontal planes (table tops), dropping each raised plane's dominant colour (the top itself)."""
@@ -700,17 +723,9 @@ class ColourGeometricSegmenter:
             region = candidates & (labels == c)
             if top_colours is not None and top_colours[c] > 0.3 * top_colours.sum():
                 region &= ~geometry.raised
-            count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
-            for label in range(1, count):
-                x, y, bw, bh, area = (int(v) for v in stats[label])
-                shape_score = _region_objectness(x, y, bw, bh, area, (h, w), self.min_area)
-                if shape_score is None:
-                    continue
-                score = 0.5 * shape_score * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y)
-                if score >= self.min_score:
-                    region_mask = comp == label
-                    masks.append(fill_coplanar_holes(region_mask, geometry.depth) if fill else region_mask)
-                    scores.append(score)
+            for region_mask, score in scored_regions(region, geometry, self.min_area, self.min_score, COLOUR_REGION_WEIGHT):
+                masks.append(fill_coplanar_holes(region_mask, geometry.depth) if fill else region_mask)
+                scores.append(score)
         n_parts = int(geometry.plane_parts.max()) if geometry.plane_parts is not None else 0
         for label in range(1, n_parts + 1):
             part = geometry.plane_parts == label
@@ -726,9 +741,9 @@ class ColourGeometricSegmenter:
         return MaskSet(np.stack(masks), np.array(scores))
 
 
-# Regions of the learned objectness map (falh/models/objectness.py) score like colour regions:
-# half their shape score times the 3-D prior, so box masks keep precedence in equation (1).
-OBJECTNESS_WEIGHT = 0.5
+# Regions of the learned objectness map (falh/models/objectness.py) score like colour regions
+# (0.25 was worse under sensor noise on bench seeds 4-11, 1.0 the same).
+OBJECTNESS_WEIGHT = COLOUR_REGION_WEIGHT
 # The flatness penalty of geometric_prior is for regions nothing else vouches for; the map
 # vouches for its own (a plate, a remote or a book lying flat is one flat face).
 OBJECTNESS_FLAT_PENALTY = False
@@ -752,22 +767,11 @@ class ObjectnessColourGeometricSegmenter(ColourGeometricSegmenter):
         geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         if geometry.empty:
             return base
-        h, w = frame.shape
         region = (self.objectness(frame) > self.threshold) & geometry.valid & ~geometry.edges
         region[:BORDER_PX, :] = region[-BORDER_PX:, :] = False
         region[:, :BORDER_PX] = region[:, -BORDER_PX:] = False
-        count, comp, stats, _ = cv2.connectedComponentsWithStats(region.astype(np.uint8), connectivity=4)
-        masks, scores = [], []
-        for label in range(1, count):
-            x, y, bw, bh, area = (int(v) for v in stats[label])
-            shape_score = _region_objectness(x, y, bw, bh, area, (h, w), self.min_area)
-            if shape_score is None:
-                continue
-            score = OBJECTNESS_WEIGHT * shape_score * geometric_prior(geometry, comp[y:y + bh, x:x + bw] == label, x, y,
-                                                                      OBJECTNESS_FLAT_PENALTY)
-            if score >= self.min_score:
-                masks.append(comp == label)
-                scores.append(score)
-        if not masks:
+        found = scored_regions(region, geometry, self.min_area, self.min_score, OBJECTNESS_WEIGHT, OBJECTNESS_FLAT_PENALTY)
+        if not found:
             return base
-        return MaskSet(np.concatenate([base.masks, np.stack(masks)]), np.concatenate([base.scores, np.asarray(scores)]))
+        return MaskSet(np.concatenate([base.masks, np.stack([m for m, _ in found])]),
+                       np.concatenate([base.scores, np.asarray([sc for _, sc in found])]))
