@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from falh.frames import RGBDFrame
 from falh.perception.pipeline import median_filtered_depth
 from robot_sim.robot.camera import D435iCamera, D435iConfig
 from robot_sim.world import ApartmentConfig, build_apartment
@@ -46,17 +47,8 @@ class ObjectnessFrames:
     def empty(cls) -> "ObjectnessFrames":
         return cls([], [], [], [], [], [], [])
 
-    def extend(self, other: "ObjectnessFrames") -> None:
-        for name in ("rgb", "depth", "K", "T_world_cam", "label", "noisy", "seed"):
-            getattr(self, name).extend(getattr(other, name))
-
-    def __len__(self) -> int:
-        return len(self.rgb)
-
 
 def frames_from_apartment(seed: int, config: ObjectnessDataConfig = ObjectnessDataConfig()) -> ObjectnessFrames:
-    from falh.frames import RGBDFrame
-
     rng = np.random.default_rng([seed, 91])
     out = ObjectnessFrames.empty()
     with build_apartment(ApartmentConfig(seed=seed, template=template_for_seed(seed))) as apt:

@@ -106,12 +106,15 @@ class ObjectnessMap:
     def __init__(self, path: Path, torch_threads: int = 1) -> None:
         import torch
 
-        widths = tuple(int(w) for w in load_npz(path, ("widths",), "objectness map", TRAIN_HINT)["widths"])
+        arrays = load_npz(path, ("widths",), "objectness map", TRAIN_HINT)
+        widths = tuple(int(w) for w in arrays["widths"])
         if len(widths) != len(WIDTHS) or min(widths) < 1:
             raise FalhError(f"objectness map: weights file {path} has widths {widths}, not {len(WIDTHS)} positive ones; {TRAIN_HINT}")
         self.net = build_network(widths)
         names = tuple(self.net.state_dict())
-        arrays = load_npz(path, names, "objectness map", TRAIN_HINT)
+        missing = [k for k in names if k not in arrays]
+        if missing:
+            raise FalhError(f"objectness map: weights file {path} lacks arrays {missing}; {TRAIN_HINT}")
         try:
             self.net.load_state_dict({k: torch.from_numpy(arrays[k].astype(np.float32)) for k in names})
         except RuntimeError as exc:
