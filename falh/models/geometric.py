@@ -747,6 +747,11 @@ OBJECTNESS_WEIGHT = COLOUR_REGION_WEIGHT
 # The flatness penalty of geometric_prior is for regions nothing else vouches for; the map
 # vouches for its own (a plate, a remote or a book lying flat is one flat face).
 OBJECTNESS_FLAT_PENALTY = False
+# Colour-geometric masks the map calls structure (mean p(object) below this: wall strips, shelf
+# boards, skirting) are dropped before the merge: a fifth to a quarter of all masks, and bench
+# seeds 4-19 kept their retrieval figures within a query or two each way (0.05 dropped more and
+# lost 3 text top-3 queries of 239 on seeds 12-19).
+OBJECTNESS_MIN_MEAN = 0.02
 
 
 class ObjectnessColourGeometricSegmenter(ColourGeometricSegmenter):
@@ -767,7 +772,11 @@ class ObjectnessColourGeometricSegmenter(ColourGeometricSegmenter):
         geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         if geometry.empty:
             return base
-        region = (self.objectness(frame) > self.threshold) & geometry.valid & ~geometry.edges
+        prob = self.objectness(frame)
+        if OBJECTNESS_MIN_MEAN > 0 and len(base):
+            keep = np.array([prob[m].mean() >= OBJECTNESS_MIN_MEAN for m in base.masks])
+            base = MaskSet(base.masks[keep], base.scores[keep])
+        region = (prob > self.threshold) & geometry.valid & ~geometry.edges
         region[:BORDER_PX, :] = region[-BORDER_PX:, :] = False
         region[:, :BORDER_PX] = region[:, -BORDER_PX:] = False
         found = scored_regions(region, geometry, self.min_area, self.min_score, OBJECTNESS_WEIGHT, OBJECTNESS_FLAT_PENALTY)

@@ -56,8 +56,7 @@ def test_missing_or_foreign_weights_name_the_file_and_how_to_make_them(tmp_path)
 
 def test_regions_of_the_map_become_masks_even_inside_a_plane():
     """A sticker flush with the floor is part of the floor plane, so geometry and colour regions
-    over non-planar pixels never propose it; where the map says "object", it gets a mask. Where
-    the map says nothing, the source gives exactly the colour-geometric masks."""
+    over non-planar pixels never propose it; where the map says "object", it gets a mask."""
     K, T, rgb, depth = _floor_from_above()
     rgb[100:130, 200:250] = (30, 160, 40)
     frame = RGBDFrame(rgb, depth, K, T, 0.0)
@@ -67,14 +66,29 @@ def test_regions_of_the_map_become_masks_even_inside_a_plane():
     plain = FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(frame)
     assert not any((m & sticker).sum() >= 0.5 * sticker.sum() for m in plain.masks)
 
-    segmenter.objectness = lambda f: np.zeros(f.shape, np.float32)
-    silent = segmenter.segment(frame)
-    assert len(silent.masks) == len(plain.masks) and all(np.array_equal(a, b) for a, b in zip(silent.masks, plain.masks))
-
     segmenter.objectness = lambda f: sticker.astype(np.float32)
     found = segmenter.segment(frame)
     ious = [(m & sticker).sum() / (m | sticker).sum() for m in found.masks]
     assert ious and max(ious) > 0.9
+
+
+def test_colour_masks_the_map_calls_structure_are_dropped():
+    """A box on the floor is a colour-geometric mask; a map that calls it structure removes it
+    (and a map that calls it an object keeps it)."""
+    K, T, rgb, depth = _floor_from_above()
+    box = np.zeros((240, 424), bool)
+    box[90:140, 180:240] = True
+    depth[box] = 0.8
+    rgb[box] = (200, 40, 40)
+    frame = RGBDFrame(rgb, depth, K, T, 0.0)
+    plain = FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(frame)
+    assert any((m & box).sum() >= 0.8 * box.sum() for m in plain.masks)
+    segmenter = FULL_SEGMENTERS.create("rgbd-colour-geometric-objectness", EMBEDDED_PERCEPTION)
+    segmenter.objectness = lambda f: np.zeros(f.shape, np.float32)
+    assert len(segmenter.segment(frame).masks) == 0
+    segmenter.objectness = lambda f: np.full(f.shape, 0.3, np.float32)  # below the region threshold
+    kept = segmenter.segment(frame)
+    assert len(kept.masks) == len(plain.masks) and all(np.array_equal(a, b) for a, b in zip(kept.masks, plain.masks))
 
 
 def test_the_threshold_must_be_a_probability():
