@@ -31,6 +31,10 @@ from falh.errors import FalhError
 from falh.geometry import Pose2D, camera_ground_pose, invert, transform_points, validate_rigid
 from falh.perception.interfaces import NORM_TOLERANCE
 
+# A feature is a unit vector times an object prior >= 1 - ModelsConfig.objectness_prior; far
+# shorter rows are a broken encoder, not a weak prior.
+MIN_FEATURE_NORM = 0.05
+
 CellKey = tuple[int, int, int]
 
 FILE_FORMAT = "falh-memory"
@@ -64,7 +68,9 @@ class MemoryEntry:
     pose: Pose2D  # the camera's ground pose: where to stand and which way to look
     T_world_cam: np.ndarray  # (4, 4) optical frame, read-only
     stamp: float
-    features: np.ndarray  # (n, D) float16, unit norm, read-only; n may be 0 (an empty view)
+    # (n, D) float16, read-only; n may be 0 (an empty view). Each row is a unit vector times its
+    # mask's object prior in (0, 1] (PerceptionPipeline.object_priors).
+    features: np.ndarray
     # (n, 3) float32 world position of each feature's mask (the median of its depth points),
     # NaN where the mask had no depth: lets a query tell two views of one object from two objects.
     points: np.ndarray
@@ -232,8 +238,10 @@ class Memory:
         feats = feats.astype(np.float32)
         if not np.all(np.isfinite(feats)):
             raise FalhError("memory insert: features contain NaN or inf")
-        if len(feats) and not np.allclose(np.linalg.norm(feats, axis=1), 1.0, atol=NORM_TOLERANCE):
-            raise FalhError("memory insert: features are not L2-normalised")
+        norms = np.linalg.norm(feats, axis=1)
+        if len(feats) and not np.all((norms > MIN_FEATURE_NORM) & (norms <= 1.0 + NORM_TOLERANCE)):
+            raise FalhError(f"memory insert: feature norms must lie in ({MIN_FEATURE_NORM}, 1] (a unit vector times an "
+                            f"object prior), got {norms.min():.3f}..{norms.max():.3f}")
         if not math.isfinite(stamp):
             raise FalhError(f"memory insert: stamp must be finite, got {stamp}")
         if points is None:

@@ -36,6 +36,13 @@ class ModelsConfig:
     objectness_path: str = ""
     # Pixels above this p(object) form the map's regions.
     objectness_threshold: float = 0.5
+    # A mask's feature is scaled by its object prior w = 1 - objectness_prior * (1 - min(1, p /
+    # objectness_prior_full)), p the map's mean p(object) over the mask: every <f, t> of a mask
+    # the map calls structure shrinks by up to this fraction, and it ranks after an object with
+    # the same cosine. 0.15 and 0.2 (bench seeds 4-19, never the reported 0-3): reference-image
+    # top-1 +0.5 to +2.2 points on each of four seed sets, text retrieval within a query. 0 = off.
+    objectness_prior: float = 0.15
+    objectness_prior_full: float = 0.2
     # torch intra-op threads. 1, although the target machine has 2 cores: the simulator, the
     # memory thread and other processes share them, and an oversubscribed 2-thread torch spins
     # (measured at load 5 on 2 cores: 126 ms to encode a frame's crops with 1 thread, 1410 ms with 2).
@@ -61,6 +68,10 @@ class ModelsConfig:
             raise FalhError(f"perception.models.min_region_score must be in [0, 1], got {self.min_region_score}")
         if not 0.0 < self.objectness_threshold < 1.0:
             raise FalhError(f"perception.models.objectness_threshold must be in (0, 1), got {self.objectness_threshold}")
+        if not 0.0 <= self.objectness_prior < 1.0:
+            raise FalhError(f"perception.models.objectness_prior must be in [0, 1), got {self.objectness_prior}")
+        if not 0.0 < self.objectness_prior_full <= 1.0:
+            raise FalhError(f"perception.models.objectness_prior_full must be in (0, 1], got {self.objectness_prior_full}")
         if self.torch_threads < 1:
             raise FalhError("perception.models.torch_threads must be >= 1")
         if self.text_cache_size < 0:

@@ -24,6 +24,7 @@ from falh.config import PerceptionConfig
 from falh.frames import RGBDFrame
 from falh.perception.crops import box_to_pixels
 from falh.perception.interfaces import BoxSet, MaskSet
+from falh.perception.merge import mean_over_masks
 
 # Depth noise of a D435i-class sensor at 1-4 m is ~1 % of range; a jump of 3 % + 2 cm between
 # neighbouring pixels is a surface boundary, not noise.
@@ -766,15 +767,26 @@ class ObjectnessColourGeometricSegmenter(ColourGeometricSegmenter):
 
         self.threshold = config.models.objectness_threshold
         self.objectness = ObjectnessMap(config.models.objectness_weights(), config.models.torch_threads)
+        self._last_map: tuple[RGBDFrame, np.ndarray] | None = None
+
+    def object_map(self, frame: RGBDFrame) -> np.ndarray:
+        """p(object) per pixel; the pipeline asks again for the frame it just segmented, to weigh
+        each mask's feature by its object prior, so the last frame's map is kept."""
+        last = self._last_map
+        if last is not None and last[0] is frame:
+            return last[1]
+        prob = self.objectness(frame)
+        self._last_map = (frame, prob)
+        return prob
 
     def segment(self, frame: RGBDFrame) -> MaskSet:
         base = super().segment(frame)
         geometry = GEOMETRY.get(frame, self.min_area, self.depth_noise_k)
         if geometry.empty:
             return base
-        prob = self.objectness(frame)
+        prob = self.object_map(frame)
         if OBJECTNESS_MIN_MEAN > 0 and len(base):
-            keep = np.array([prob[m].mean() >= OBJECTNESS_MIN_MEAN for m in base.masks])
+            keep = mean_over_masks(base.masks, prob) >= OBJECTNESS_MIN_MEAN
             base = MaskSet(base.masks[keep], base.scores[keep])
         region = (prob > self.threshold) & geometry.valid & ~geometry.edges
         region[:BORDER_PX, :] = region[-BORDER_PX:, :] = False

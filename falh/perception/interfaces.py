@@ -90,7 +90,9 @@ class BoxGuidedSegmenter(Protocol):
 
 @runtime_checkable
 class FullImageSegmenter(Protocol):
-    """Class-agnostic masks over the whole image, e.g. FastSAM."""
+    """Class-agnostic masks over the whole image, e.g. FastSAM. A segmenter may also offer
+    `object_map(frame) -> (H, W) float32 p(object)`; the pipeline then weighs each mask's
+    feature by its object prior (PerceptionPipeline.object_priors)."""
 
     def segment(self, frame: RGBDFrame) -> MaskSet: ...
 

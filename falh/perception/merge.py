@@ -37,6 +37,13 @@ def dilated_boundary(mask: np.ndarray) -> np.ndarray:
     return cv2.dilate(contour, _KERNEL3).astype(bool)
 
 
+def mean_over_masks(masks: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Each mask's mean of a per-pixel map (NaN for an empty mask)."""
+    flat = masks.reshape(len(masks), -1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (flat.astype(np.float32) @ values.reshape(-1).astype(np.float32)) / np.count_nonzero(flat, axis=1)
+
+
 def iou(a: np.ndarray, b: np.ndarray) -> float:
     union = np.count_nonzero(a | b)
     return np.count_nonzero(a & b) / union if union else 0.0

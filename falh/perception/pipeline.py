@@ -25,7 +25,7 @@ from falh.perception.interfaces import (
     check_features,
     check_masks,
 )
-from falh.perception.merge import add_adjacent_unions, grow_into_depth_holes, merge_masks
+from falh.perception.merge import add_adjacent_unions, grow_into_depth_holes, mean_over_masks, merge_masks
 
 
 def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
@@ -43,7 +43,9 @@ def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
 @dataclass(frozen=True)
 class PerceptionResult:
     masks: np.ndarray  # (N, H, W) bool, equation (1) output
-    features: np.ndarray  # (N, D) float32, unit norm, row i encodes tight_crop(masks[i], ...)
+    # (N, D) float32, row i encodes tight_crop(masks[i], ...): the encoder's unit vector times the
+    # mask's object prior in (0, 1] (1 without an objectness map; see object_priors).
+    features: np.ndarray
     sources: tuple[str, ...]
     scores: np.ndarray
 
@@ -90,7 +92,22 @@ class PerceptionPipeline:
     def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
         crops = self.crops(frame, masks)
         features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
-        return check_features(features, len(crops), self.feature_dim, "image encoder")
+        features = check_features(features, len(crops), self.feature_dim, "image encoder")
+        priors = self.object_priors(frame, masks)
+        return features if priors is None else (features * priors[:, None]).astype(np.float32)
+
+    def object_priors(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray | None:
+        """Each mask's object prior (ModelsConfig.objectness_prior) from the full-image segmenter's
+        objectness map, or None where the segmenter has no map (or the prior is off). Folding it
+        into the feature's length lets every <f, t> downstream (memory cells, fine search, the
+        detector) rank a wall strip below an object of the same cosine without carrying a second
+        array through the memory."""
+        models = self.config.models
+        object_map = getattr(self.full_segmenter, "object_map", None)  # optional capability
+        if object_map is None or models.objectness_prior == 0 or not len(masks):
+            return None
+        p = np.nan_to_num(mean_over_masks(masks, object_map(self.prepared(frame))), nan=0.0)
+        return 1.0 - models.objectness_prior * (1.0 - np.minimum(p / models.objectness_prior_full, 1.0))
 
     def __call__(self, frame: RGBDFrame) -> PerceptionResult:
         last = self._last  # one read: another thread may replace it meanwhile

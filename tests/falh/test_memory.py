@@ -77,7 +77,8 @@ def test_features_stored_float16_and_bytes_reported():
 
 @pytest.mark.parametrize(
     "features, words",
-    [(np.ones((2, DIM), np.float32), "L2"), (np.ones((2, DIM + 1), np.float32), "expected features"),
+    [(np.ones((2, DIM), np.float32), "norms must lie"), (np.full((2, DIM), 1e-3, np.float32), "norms must lie"),
+     (np.ones((2, DIM + 1), np.float32), "expected features"),
      (np.full((1, DIM), np.nan, np.float32), "NaN")],
 )
 def test_bad_features_refused(features, words):

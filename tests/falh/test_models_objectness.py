@@ -11,7 +11,7 @@ from falh.errors import FalhError
 from falh.frames import RGBDFrame
 from falh.models.objectness import ObjectnessMap, build_network, objectness_inputs, state_to_arrays
 from falh.models.weights import save_npz
-from falh.perception import FULL_SEGMENTERS
+from falh.perception import FULL_SEGMENTERS, TEXT_ENCODERS
 
 
 def _floor_from_above(h: int = 240, w: int = 424, fx: float = 120.0):
@@ -80,17 +80,49 @@ def test_colour_masks_the_map_calls_structure_are_dropped():
     box[90:140, 180:240] = True
     depth[box] = 0.8
     rgb[box] = (200, 40, 40)
-    frame = RGBDFrame(rgb, depth, K, T, 0.0)
-    plain = FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(frame)
+    plain = FULL_SEGMENTERS.create("rgbd-colour-geometric", EMBEDDED_PERCEPTION).segment(RGBDFrame(rgb, depth, K, T, 0.0))
     assert any((m & box).sum() >= 0.8 * box.sum() for m in plain.masks)
     segmenter = FULL_SEGMENTERS.create("rgbd-colour-geometric-objectness", EMBEDDED_PERCEPTION)
     segmenter.objectness = lambda f: np.zeros(f.shape, np.float32)
-    assert len(segmenter.segment(frame).masks) == 0
+    assert len(segmenter.segment(RGBDFrame(rgb, depth, K, T, 0.0)).masks) == 0
     segmenter.objectness = lambda f: np.full(f.shape, 0.3, np.float32)  # below the region threshold
-    kept = segmenter.segment(frame)
+    kept = segmenter.segment(RGBDFrame(rgb, depth, K, T, 0.0))
     assert len(kept.masks) == len(plain.masks) and all(np.array_equal(a, b) for a, b in zip(kept.masks, plain.masks))
 
 
 def test_the_threshold_must_be_a_probability():
     with pytest.raises(FalhError, match="objectness_threshold"):
         dataclasses.replace(EMBEDDED_PERCEPTION.models, objectness_threshold=1.0)
+
+
+def test_a_mask_the_map_calls_structure_gets_a_shorter_feature_and_ranks_after_an_object():
+    """Two boxes on the floor, one the map calls an object and one it calls structure: both are
+    masks, and the structure's feature is shortened by the object prior, so with equal cosine
+    to a query the object wins; with the prior off every feature is a unit vector."""
+    from falh.perception.pipeline import PerceptionPipeline
+
+    K, T, rgb, depth = _floor_from_above()
+    thing, strip = np.zeros((240, 424), bool), np.zeros((240, 424), bool)
+    thing[90:140, 100:160] = True
+    strip[90:140, 260:320] = True
+    depth[thing | strip] = 0.8
+    rgb[thing | strip] = (200, 40, 40)
+    prob = np.where(thing, 0.9, np.where(strip, 0.03, 0.0)).astype(np.float32)
+    config = dataclasses.replace(EMBEDDED_PERCEPTION, image_encoder="test-color-encoder", text_encoder="test-color-text-encoder")
+    norms = {}
+    for prior in (0.15, 0.0):
+        pipeline = PerceptionPipeline.from_config(
+            dataclasses.replace(config, models=dataclasses.replace(config.models, objectness_prior=prior)))
+        pipeline.full_segmenter.objectness = lambda f: prob
+        result = pipeline(RGBDFrame(rgb, depth, K, T, 0.0))
+        on = lambda region: [i for i, m in enumerate(result.masks) if (m & region).sum() >= 0.8 * m.sum()]  # noqa: E731
+        assert on(thing) and on(strip)
+        lengths = np.linalg.norm(result.features, axis=1)
+        norms[prior] = (lengths[on(thing)], lengths[on(strip)])
+        red = TEXT_ENCODERS.create("test-color-text-encoder", config).encode_texts(["a red box"])[0]
+        sims = result.features @ red
+        if prior:
+            assert sims[on(thing)].max() > sims[on(strip)].max()
+    assert np.allclose(norms[0.15][0], 1.0, atol=1e-3)
+    assert np.allclose(norms[0.15][1], 1.0 - 0.15 * (1 - 0.03 / 0.2), atol=1e-3)
+    assert np.allclose(np.concatenate(norms[0.0]), 1.0, atol=1e-3)
