@@ -38,10 +38,12 @@ def dilated_boundary(mask: np.ndarray) -> np.ndarray:
 
 
 def mean_over_masks(masks: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Each mask's mean of a per-pixel map (NaN for an empty mask)."""
+    """Each mask's mean of a per-pixel map (NaN for an empty mask). einsum, not `@`: OpenBLAS's
+    threaded gemv spins when two perception processes share two cores (bench perception: 4.6
+    against 5.2 fps with `@`)."""
     flat = masks.reshape(len(masks), -1)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return (flat.astype(np.float32) @ values.reshape(-1).astype(np.float32)) / np.count_nonzero(flat, axis=1)
+        return np.einsum("ij,j->i", flat.astype(np.float32), values.reshape(-1).astype(np.float32)) / np.count_nonzero(flat, axis=1)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
