@@ -90,9 +90,13 @@ def test_colour_masks_the_map_calls_structure_are_dropped():
     assert len(kept.masks) == len(plain.masks) and all(np.array_equal(a, b) for a, b in zip(kept.masks, plain.masks))
 
 
-def test_the_threshold_must_be_a_probability():
+def test_the_threshold_and_the_prior_must_be_probabilities():
     with pytest.raises(FalhError, match="objectness_threshold"):
         dataclasses.replace(EMBEDDED_PERCEPTION.models, objectness_threshold=1.0)
+    with pytest.raises(FalhError, match="objectness_prior must"):
+        dataclasses.replace(EMBEDDED_PERCEPTION.models, objectness_prior=1.0)
+    with pytest.raises(FalhError, match="objectness_prior_full"):
+        dataclasses.replace(EMBEDDED_PERCEPTION.models, objectness_prior_full=0.0)
 
 
 def test_a_mask_the_map_calls_structure_gets_a_shorter_feature_and_ranks_after_an_object():
