@@ -13,6 +13,8 @@ from scipy import ndimage
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from navigation.errors import NavigationError
+
 UNKNOWN, FREE, OCCUPIED = -1, 0, 1
 
 # 8-neighbourhood offsets (dy, dx) and their step lengths in cells.
@@ -26,6 +28,10 @@ class CostGrid:
     blocked: the robot centre may not be in the cell (near an obstacle, or unknown when the
     builder says unknown blocks). clearance_m: a lower bound of the distance from any point of
     the cell to the nearest occupied cell (inf where none; 0 in occupied cells). state: UNKNOWN / FREE / OCCUPIED per cell.
+    traversed: cells the robot centre has already passed through (None: not tracked); they block
+    only within traversed_inflation_m of an obstacle, the robot's bare radius, because the robot
+    has been there: a 0.7 m doorway leaves one free cell under radius + margin, and one wall cell
+    more from a later scan must not cut the rooms apart.
     """
 
     blocked: np.ndarray
@@ -34,6 +40,8 @@ class CostGrid:
     origin_xy: tuple[float, float]
     resolution: float
     inflation_radius_m: float
+    traversed: np.ndarray | None = None
+    traversed_inflation_m: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -69,9 +77,18 @@ class CostGrid:
 
     def with_inflation(self, inflation_radius_m: float) -> "CostGrid":
         """The same map inflated differently (unknown still blocks where it did)."""
-        blocked = (self.clearance_m <= inflation_radius_m) | (self.blocked & (self.state == UNKNOWN))
+        blocked = _inflated(self.clearance_m, inflation_radius_m, self.traversed, self.traversed_inflation_m)
+        blocked |= self.blocked & (self.state == UNKNOWN)
         return CostGrid(blocked=blocked, clearance_m=self.clearance_m, state=self.state, origin_xy=self.origin_xy,
-                        resolution=self.resolution, inflation_radius_m=float(inflation_radius_m))
+                        resolution=self.resolution, inflation_radius_m=float(inflation_radius_m),
+                        traversed=self.traversed, traversed_inflation_m=self.traversed_inflation_m)
+
+    def required_clearance_m(self, cell: tuple[int, int]) -> float:
+        """The clearance the robot centre needs in this cell: the inflation radius, or the
+        traversed inflation where the robot has already stood."""
+        if self.traversed is not None and self.traversed[cell]:
+            return min(self.inflation_radius_m, self.traversed_inflation_m)
+        return self.inflation_radius_m
 
     def _lookup(self, layer: np.ndarray, xy, outside):
         iy, ix = self.world_to_cell(xy)
@@ -116,9 +133,19 @@ def polyline_length(path_xy: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))) if len(path_xy) > 1 else 0.0
 
 
+def _inflated(clearance: np.ndarray, inflation_radius_m: float, traversed: np.ndarray | None,
+              traversed_inflation_m: float) -> np.ndarray:
+    blocked = clearance <= inflation_radius_m
+    if traversed is not None:
+        blocked &= ~(traversed & (clearance > min(inflation_radius_m, traversed_inflation_m)))
+    return blocked
+
+
 def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_radius_m: float,
-                    unknown_blocks: bool = True) -> CostGrid:
-    """Inflate occupied cells by `inflation_radius_m` (robot radius + margin).
+                    unknown_blocks: bool = True, traversed: np.ndarray | None = None,
+                    traversed_inflation_m: float = 0.0) -> CostGrid:
+    """Inflate occupied cells by `inflation_radius_m` (robot radius + margin); cells in
+    `traversed` only by `traversed_inflation_m` (see CostGrid).
 
     Unknown cells block the robot centre but are not inflated: the robot may drive up to the
     edge of the known map (that is where frontiers are), never into it.
@@ -132,12 +159,17 @@ def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_r
         clearance = np.maximum(ndimage.distance_transform_edt(~occupied) - 1.0, 0.0) * resolution
     else:
         clearance = np.full(state.shape, np.inf)
-    blocked = clearance <= inflation_radius_m
+    if traversed is not None:
+        traversed = np.asarray(traversed, dtype=bool)
+        if traversed.shape != state.shape:
+            raise NavigationError(f"traversed layer {traversed.shape} does not match the map {state.shape}")
+    blocked = _inflated(clearance, inflation_radius_m, traversed, traversed_inflation_m)
     if unknown_blocks:
         blocked |= state == UNKNOWN
     return CostGrid(blocked=blocked, clearance_m=clearance, state=state,
                     origin_xy=(float(origin_xy[0]), float(origin_xy[1])), resolution=float(resolution),
-                    inflation_radius_m=float(inflation_radius_m))
+                    inflation_radius_m=float(inflation_radius_m), traversed=traversed,
+                    traversed_inflation_m=float(traversed_inflation_m))
 
 
 def free_components(grid: CostGrid) -> np.ndarray:

@@ -33,6 +33,12 @@ class OccupancyConfig:
     ray_step_fraction: float = 0.5       # sample rays every fraction * resolution
     robot_radius_m: float = 0.225
     inflation_margin_m: float = 0.05
+    # Cells the robot centre has stood on (3x3 around each scan pose) block only within
+    # robot_radius_m + traversed_margin_m of an obstacle: the robot fitted there. In dynamic/203 a
+    # 0.7 m doorway kept one free cell under the full margin; a wall cell more from a later scan
+    # cut a room off, and every candidate in the rest of the flat was "not reachable" for a whole
+    # query. None: those cells are inflated like any other.
+    traversed_margin_m: float | None = 0.0
     low_obstacle_z_min_m: float = 0.03   # depth points between these heights are obstacles
     low_obstacle_z_max_m: float = 1.0    # the robot's height
     floor_z_max_m: float = 0.02          # depth points below are floor: clears the low layer
@@ -51,6 +57,9 @@ class OccupancyConfig:
             raise NavigationError(f"OccupancyConfig.resolution must be > 0, got {self.resolution}")
         if not self.l_hit > 0 > self.l_miss:
             raise NavigationError("OccupancyConfig needs l_hit > 0 > l_miss")
+        if self.traversed_margin_m is not None and not 0 <= self.traversed_margin_m <= self.inflation_margin_m:
+            raise NavigationError(f"OccupancyConfig.traversed_margin_m must be None or in [0, inflation_margin_m "
+                                  f"{self.inflation_margin_m}], got {self.traversed_margin_m}")
 
     @property
     def inflation_radius_m(self) -> float:
@@ -74,6 +83,7 @@ class OccupancyMap:
         # per cell, the number of the last depth frame that saw it (floor or obstacle), -1 never:
         # what the memory has pictures of, and how recent they are (camera_seen_since)
         self.camera_seen_frame = np.full((n, n), -1, dtype=np.int32)
+        self.traversed = np.zeros((n, n), dtype=bool)  # cells the robot centre has stood on
         self.depth_frames = 0  # depth frames integrated so far
         self.version = 0
         self._cached: CostGrid | None = None
@@ -117,6 +127,7 @@ class OccupancyMap:
         self.lidar = np.pad(self.lidar, pad)
         self.low = np.pad(self.low, pad)
         self.camera_seen_frame = np.pad(self.camera_seen_frame, pad, constant_values=-1)
+        self.traversed = np.pad(self.traversed, pad)
         self.origin_xy = (x0 - pad_left * res, y0 - pad_bottom * res)
         self.version += 1
 
@@ -165,6 +176,18 @@ class OccupancyMap:
             free_idx = np.empty(0, dtype=np.int64)
         self._apply(self.lidar, free_idx, self._flat(hits))
         self._clear_footprint(base_pose)
+        self._mark_traversed(base_pose)
+
+    def _mark_traversed(self, base_pose: Pose2D) -> None:
+        """3x3 cells around the robot centre: a 4-connected band even where it drove diagonally,
+        and one cell of slack for the pose estimate's error."""
+        iy, ix = self._cells(base_pose.xy[None])
+        ny, nx = self.shape
+        y0, x0 = int(iy[0]), int(ix[0])
+        block = self.traversed[max(0, y0 - 1):min(ny, y0 + 2), max(0, x0 - 1):min(nx, x0 + 2)]
+        if not block.all():
+            block[...] = True
+            self.version += 1
 
     def _clear_footprint(self, base_pose: Pose2D) -> None:
         """The robot stands on these cells, so nothing can be there (the LiDAR cannot see them)."""
@@ -233,8 +256,11 @@ class OccupancyMap:
     def cost_grid(self) -> CostGrid:
         """Inflated snapshot (cached until the next update)."""
         if self._cached_version != self.version:
-            self._cached = build_cost_grid(self.state(), self.origin_xy, self.config.resolution,
-                                           self.config.inflation_radius_m, unknown_blocks=True)
+            cfg = self.config
+            traversed = None if cfg.traversed_margin_m is None else self.traversed.copy()
+            self._cached = build_cost_grid(self.state(), self.origin_xy, cfg.resolution, cfg.inflation_radius_m,
+                                           unknown_blocks=True, traversed=traversed,
+                                           traversed_inflation_m=cfg.robot_radius_m + (cfg.traversed_margin_m or 0.0))
             self._cached_version = self.version
         return self._cached
 

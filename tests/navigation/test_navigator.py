@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from navigation.errors import NavigationError
+from navigation.grid import build_cost_grid
 from navigation.navigator import Navigator, NavigatorConfig
+from navigation.occupancy import OccupancyConfig
 from navigation.types import Pose2D
 from tests.navigation.synthetic import Unicycle, World, closed_loop
 
@@ -105,7 +107,7 @@ def test_low_obstacle_seen_only_by_the_depth_camera_is_driven_around():
 
 def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
     """A 0.6 m door (0.25 m clearance at its centre on the scanned map): closed on the plain inflation (radius 0.225 + margin 0.05), open on the
-    robot radius alone. The navigator squeezes through it, and back out again from the far side."""
+    robot radius alone. The navigator squeezes through it, and comes back out on the plain grid."""
     world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)
     nav = premapped(world, [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)])
     nav = Navigator(NavigatorConfig(squeeze_margin_m=0.0), nav.map)
@@ -115,10 +117,39 @@ def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
     run = closed_loop(nav, world, robot, max_t=90.0)
     assert run["status"] == "reached", run["reason"]
     assert nav.stats.squeezes == 1 and run["collisions"] == 0
-    nav.set_goal(Pose2D(1.0, 1.5, math.pi))  # and back again
+    # And back again: the robot has now stood in the door, whose cells block only on its bare
+    # radius, so the plain inflation plans through it (no second squeeze), for any navigator.
+    nav.set_goal(Pose2D(1.0, 1.5, math.pi))
     run = closed_loop(nav, world, robot, max_t=90.0)
     assert run["status"] == "reached", run["reason"]
-    assert nav.stats.squeezes == 2 and run["collisions"] == 0
+    assert nav.stats.squeezes == 1 and run["collisions"] == 0
     strict = Navigator(replace(nav.config, squeeze_margin_m=None), nav.map)
     strict.set_goal(Pose2D(5.0, 1.5, 0.0))
-    assert closed_loop(strict, world, Unicycle(Pose2D(1.0, 1.5, 0.0)), max_t=30.0)["status"] == "unreachable"
+    assert closed_loop(strict, world, Unicycle(Pose2D(1.0, 1.5, 0.0)), max_t=90.0)["status"] == "reached"
+
+
+def test_a_door_driven_through_stays_open_when_a_later_scan_narrows_it():
+    """dynamic/203: a 0.7 m door is open on the plain inflation by one cell; a later scan adds a
+    wall cell and, without the traversed layer, cuts the rooms apart for a whole query."""
+    def run(traversed_margin_m):
+        world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.15, 3.05, 1.85, value=False)
+        cfg = NavigatorConfig(occupancy=OccupancyConfig(traversed_margin_m=traversed_margin_m))
+        nav = Navigator(cfg, start_xy=(1.0, 1.5))
+        for p in [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)]:
+            nav.observe_scan(world.scan(Pose2D(*p), n_rays=360), Pose2D(*p))
+        robot = Unicycle(Pose2D(1.0, 1.5, 0.0))
+        nav.set_goal(Pose2D(5.0, 1.5, 0.0))
+        assert closed_loop(nav, world, robot, max_t=90.0)["status"] == "reached"
+        world.box(2.95, 1.15, 3.05, 1.25)  # the door's post, 10 cm wider than scanned before
+        for _ in range(5):
+            nav.observe_scan(world.scan(Pose2D(3.5, 1.5, math.pi), n_rays=720), Pose2D(3.5, 1.5, math.pi))
+        g = nav.map.cost_grid()
+        plain = build_cost_grid(g.state, g.origin_xy, g.resolution, g.inflation_radius_m)
+        assert plain.blocked_at(np.array([[3.0, y] for y in np.arange(1.2, 1.85, 0.05)])).all()  # closed without the layer
+        nav.set_goal(Pose2D(1.0, 1.5, math.pi))
+        return closed_loop(nav, world, robot, max_t=90.0)
+
+    back = run(0.0)
+    assert back["status"] == "reached", back["reason"]
+    assert back["collisions"] == 0
+    assert run(None)["status"] == "unreachable"
