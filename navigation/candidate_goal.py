@@ -91,7 +91,9 @@ def candidate_goal(grid: CostGrid, camera_pose, robot_xy, look_at_xy=None,
         target = np.asarray(look_at_xy, dtype=float).ravel()
         if target.shape != (2,) or not np.all(np.isfinite(target)):
             raise NavigationError(f"look_at_xy must be 2 finite numbers, got {look_at_xy!r}")
-    labels, robot_label = robot_free_component(grid, robot)
+    # Reachability through cells the robot has stood on (the navigator plans there when the plain
+    # grid is cut); the pose itself must be free on the plain grid.
+    labels, robot_label = robot_free_component(grid.relaxed(), robot)
     if robot_label is None:
         return CandidateGoal(None, target, reason="the map has no free cell")
 
@@ -104,7 +106,7 @@ def candidate_goal(grid: CostGrid, camera_pose, robot_xy, look_at_xy=None,
     iy, ix = grid.world_to_cell(pts)
     inside = grid.inside(iy, ix)
     ok = np.zeros(len(pts), dtype=bool)
-    ok[inside] = labels[iy[inside], ix[inside]] == robot_label
+    ok[inside] = (labels[iy[inside], ix[inside]] == robot_label) & ~grid.blocked[iy[inside], ix[inside]]
     ok &= np.linalg.norm(pts - target, axis=1) >= cfg.min_view_distance_m
     # nearest first; ties broken by keeping the original viewing distance
     view_change = np.abs(np.linalg.norm(pts - target, axis=1) - np.linalg.norm(cam.xy - target))

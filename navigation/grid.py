@@ -28,10 +28,11 @@ class CostGrid:
     blocked: the robot centre may not be in the cell (near an obstacle, or unknown when the
     builder says unknown blocks). clearance_m: a lower bound of the distance from any point of
     the cell to the nearest occupied cell (inf where none; 0 in occupied cells). state: UNKNOWN / FREE / OCCUPIED per cell.
-    traversed: cells the robot centre has already passed through (None: not tracked); they block
-    only within traversed_inflation_m of an obstacle, the robot's bare radius, because the robot
-    has been there: a 0.7 m doorway leaves one free cell under radius + margin, and one wall cell
-    more from a later scan must not cut the rooms apart.
+    traversed: cells the robot centre has already stood on (None: not tracked). `relaxed()`
+    blocks them only within traversed_inflation_m (the robot's bare radius) of an obstacle: the
+    robot has fitted there. A 0.7 m doorway leaves one free cell under radius + margin, and one
+    wall cell more from a later scan must not cut the rooms apart; planners use the relaxed grid
+    only when the plain one has no connection.
     """
 
     blocked: np.ndarray
@@ -77,18 +78,19 @@ class CostGrid:
 
     def with_inflation(self, inflation_radius_m: float) -> "CostGrid":
         """The same map inflated differently (unknown still blocks where it did)."""
-        blocked = _inflated(self.clearance_m, inflation_radius_m, self.traversed, self.traversed_inflation_m)
-        blocked |= self.blocked & (self.state == UNKNOWN)
+        blocked = (self.clearance_m <= inflation_radius_m) | (self.blocked & (self.state == UNKNOWN))
         return CostGrid(blocked=blocked, clearance_m=self.clearance_m, state=self.state, origin_xy=self.origin_xy,
                         resolution=self.resolution, inflation_radius_m=float(inflation_radius_m),
                         traversed=self.traversed, traversed_inflation_m=self.traversed_inflation_m)
 
-    def required_clearance_m(self, cell: tuple[int, int]) -> float:
-        """The clearance the robot centre needs in this cell: the inflation radius, or the
-        traversed inflation where the robot has already stood."""
-        if self.traversed is not None and self.traversed[cell]:
-            return min(self.inflation_radius_m, self.traversed_inflation_m)
-        return self.inflation_radius_m
+    def relaxed(self) -> "CostGrid":
+        """The same grid with the cells the robot has stood on open down to traversed_inflation_m
+        (itself when no layer is tracked). Its traversed layer is None: relaxing twice is once."""
+        if self.traversed is None:
+            return self
+        opened = self.traversed & (self.clearance_m > min(self.inflation_radius_m, self.traversed_inflation_m))
+        return CostGrid(blocked=self.blocked & ~opened, clearance_m=self.clearance_m, state=self.state,
+                        origin_xy=self.origin_xy, resolution=self.resolution, inflation_radius_m=self.inflation_radius_m)
 
     def _lookup(self, layer: np.ndarray, xy, outside):
         iy, ix = self.world_to_cell(xy)
@@ -133,19 +135,11 @@ def polyline_length(path_xy: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path_xy, axis=0), axis=1))) if len(path_xy) > 1 else 0.0
 
 
-def _inflated(clearance: np.ndarray, inflation_radius_m: float, traversed: np.ndarray | None,
-              traversed_inflation_m: float) -> np.ndarray:
-    blocked = clearance <= inflation_radius_m
-    if traversed is not None:
-        blocked &= ~(traversed & (clearance > min(inflation_radius_m, traversed_inflation_m)))
-    return blocked
-
-
 def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_radius_m: float,
                     unknown_blocks: bool = True, traversed: np.ndarray | None = None,
                     traversed_inflation_m: float = 0.0) -> CostGrid:
-    """Inflate occupied cells by `inflation_radius_m` (robot radius + margin); cells in
-    `traversed` only by `traversed_inflation_m` (see CostGrid).
+    """Inflate occupied cells by `inflation_radius_m` (robot radius + margin); `traversed` rides
+    along for `CostGrid.relaxed`.
 
     Unknown cells block the robot centre but are not inflated: the robot may drive up to the
     edge of the known map (that is where frontiers are), never into it.
@@ -163,7 +157,7 @@ def build_cost_grid(state: np.ndarray, origin_xy, resolution: float, inflation_r
         traversed = np.asarray(traversed, dtype=bool)
         if traversed.shape != state.shape:
             raise NavigationError(f"traversed layer {traversed.shape} does not match the map {state.shape}")
-    blocked = _inflated(clearance, inflation_radius_m, traversed, traversed_inflation_m)
+    blocked = clearance <= inflation_radius_m
     if unknown_blocks:
         blocked |= state == UNKNOWN
     return CostGrid(blocked=blocked, clearance_m=clearance, state=state,

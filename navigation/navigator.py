@@ -58,6 +58,7 @@ class NavStats:
     recoveries: int = 0
     margin_plans: int = 0      # plans that kept the preferred extra clearance
     squeezes: int = 0          # goals planned on the squeeze inflation
+    relaxed_plans: int = 0     # goals planned through cells the robot had stood on (CostGrid.relaxed)
 
 
 class Navigator:
@@ -78,6 +79,7 @@ class Navigator:
         self._escape: tuple[np.ndarray, float] | None = None
         self._replans_this_goal = 0
         self._inflation_m: float | None = None  # this goal's inflation when not the map's own
+        self._relaxed = False  # this goal is planned on the relaxed grid (CostGrid.relaxed)
         self.goal_blocked = False   # the last failure was the goal itself becoming blocked
 
     # ------------------------------------------------------------------ sensing
@@ -102,7 +104,8 @@ class Navigator:
 
     def _grid(self) -> CostGrid:
         grid = self.map.cost_grid()
-        return grid if self._inflation_m is None else grid.with_inflation(self._inflation_m)
+        grid = grid if self._inflation_m is None else grid.with_inflation(self._inflation_m)
+        return grid.relaxed() if self._relaxed else grid
 
     def set_goal(self, goal, use_yaw: bool = True, squeeze: bool = False) -> None:
         """Refuses (NavigationError) a goal that is outside the map, unmapped or inside an
@@ -115,6 +118,7 @@ class Navigator:
         if problem:
             raise NavigationError(problem)
         self._inflation_m = self.cost_grid(True).inflation_radius_m if squeeze else None
+        self._relaxed = False
         self.goal = goal
         self.goal_yaw = goal.yaw if use_yaw else None
         self.status, self.reason = ACTIVE, ""
@@ -178,6 +182,10 @@ class Navigator:
             squeezed = self._plan_squeezed(pose)
             if squeezed is not None:
                 result = squeezed
+        if result.status == "unreachable" and not self._relaxed:
+            relaxed = self._plan_relaxed(pose)
+            if relaxed is not None:
+                result = relaxed
         self.stats.plans += 1
         self.stats.plan_ms.append(result.plan_ms)
         if result.status == "ok":
@@ -230,6 +238,20 @@ class Navigator:
             return None
         self._inflation_m = tight.inflation_radius_m
         self.stats.squeezes += 1
+        return result
+
+    def _plan_relaxed(self, pose: Pose2D) -> PlanResult | None:
+        """A plan through cells the robot has stood on when the plain grid (and the squeeze) has
+        no connection; the goal then stays on that grid. None leaves the plain result to decide."""
+        grid = self._grid()
+        relaxed = grid.relaxed()
+        if relaxed is grid or relaxed.blocked_at(pose.xy[None])[0]:
+            return None
+        result = self.planner.plan(relaxed, pose.xy, self.goal.xy)
+        if not result.ok:
+            return None
+        self._relaxed = True
+        self.stats.relaxed_plans += 1
         return result
 
     def _escape_step(self, pose: Pose2D, t: float, grid: CostGrid) -> NavCommand:

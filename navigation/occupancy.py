@@ -33,11 +33,13 @@ class OccupancyConfig:
     ray_step_fraction: float = 0.5       # sample rays every fraction * resolution
     robot_radius_m: float = 0.225
     inflation_margin_m: float = 0.05
-    # Cells the robot centre has stood on (3x3 around each scan pose) block only within
-    # robot_radius_m + traversed_margin_m of an obstacle: the robot fitted there. In dynamic/203 a
-    # 0.7 m doorway kept one free cell under the full margin; a wall cell more from a later scan
-    # cut a room off, and every candidate in the rest of the flat was "not reachable" for a whole
-    # query. None: those cells are inflated like any other.
+    # Cells the robot centre has stood on (3x3 around each scan pose) open down to robot_radius_m
+    # + traversed_margin_m on `CostGrid.relaxed()`, which the navigator plans on when the plain
+    # grid has no connection, and on which candidate goals judge reachability: the robot fitted
+    # there. In dynamic/203 a 0.7 m doorway kept one free cell under the full margin; a wall cell
+    # more from a later scan cut a room off, and every candidate in the rest of the flat was "not
+    # reachable" for a whole query. (Opening them on the plain grid as well changed exploration and
+    # lost 5 of 20 static queries in session 24.) None: no layer.
     traversed_margin_m: float | None = 0.0
     low_obstacle_z_min_m: float = 0.03   # depth points between these heights are obstacles
     low_obstacle_z_max_m: float = 1.0    # the robot's height

@@ -103,10 +103,9 @@ def goal_problem(grid: CostGrid, x: float, y: float) -> str | None:
     if grid.state[cell] == OCCUPIED:
         return f"goal ({x:.2f}, {y:.2f}) is inside an obstacle (occupied cell)"
     clearance = float(grid.clearance_m[cell])
-    needed = grid.required_clearance_m(cell)
-    if clearance <= needed:
+    if clearance <= grid.inflation_radius_m:
         return (f"goal ({x:.2f}, {y:.2f}) is inside an obstacle: clearance {clearance:.2f} m "
-                f"is less than the {needed:.2f} m the robot needs")
+                f"is less than the {grid.inflation_radius_m:.2f} m the robot needs")
     if grid.state[cell] == UNKNOWN:
         return f"goal ({x:.2f}, {y:.2f}) lies in unmapped space"
     if grid.blocked[cell]:

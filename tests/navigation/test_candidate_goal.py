@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -63,3 +64,21 @@ def test_a_far_view_moves_to_the_stand_off_distance_facing_the_target_and_a_near
     assert closer_camera_pose(cam, (1.0, 2.0), within_m=2.5, stand_off_m=1.5) is cam  # 2.24 m: kept
     with pytest.raises(NavigationError, match="stand_off_m < within_m"):
         closer_camera_pose(cam, (9.0, 0.0), within_m=1.0, stand_off_m=1.5)
+
+
+def test_a_room_cut_off_only_by_the_margin_at_a_door_the_robot_stood_in_is_reachable():
+    """The plain grid is cut at a 0.6 m door (0.25 m clearance, radius + margin 0.275); the
+    robot has stood in it, so the pose beyond counts as reachable (the navigator plans through
+    such cells), while the pose itself must be free on the plain grid."""
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)
+    grid = world.truth_cost_grid()
+    iy, ix = grid.world_to_cell(np.array([[3.0, y] for y in np.arange(1.25, 1.8, 0.05)]))
+    assert grid.blocked[iy, ix].all()
+    cam, target = Pose2D(4.5, 1.5, 0.0), (5.2, 1.5)
+    assert candidate_goal(grid, cam, robot_xy=(1.0, 1.5), look_at_xy=target).pose is None
+    traversed = np.zeros(grid.shape, dtype=bool)
+    ty, tx = grid.world_to_cell(np.array([[x, y] for x in np.arange(1.0, 5.0, 0.05) for y in (1.45, 1.5, 1.55)]))
+    traversed[ty, tx] = True  # the band the robot drove along, through the door
+    walked = replace(grid, traversed=traversed, traversed_inflation_m=0.225)
+    pose = candidate_goal(walked, cam, robot_xy=(1.0, 1.5), look_at_xy=target).pose
+    assert pose is not None and pose.x > 3.3 and not grid.blocked_at(pose.xy[None])[0]

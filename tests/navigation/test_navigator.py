@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from navigation.errors import NavigationError
-from navigation.grid import build_cost_grid
 from navigation.navigator import Navigator, NavigatorConfig
 from navigation.occupancy import OccupancyConfig
 from navigation.types import Pose2D
@@ -107,7 +106,7 @@ def test_low_obstacle_seen_only_by_the_depth_camera_is_driven_around():
 
 def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
     """A 0.6 m door (0.25 m clearance at its centre on the scanned map): closed on the plain inflation (radius 0.225 + margin 0.05), open on the
-    robot radius alone. The navigator squeezes through it, and comes back out on the plain grid."""
+    robot radius alone. The navigator squeezes through it, and back out again from the far side."""
     world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)
     nav = premapped(world, [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)])
     nav = Navigator(NavigatorConfig(squeeze_margin_m=0.0), nav.map)
@@ -117,15 +116,17 @@ def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
     run = closed_loop(nav, world, robot, max_t=90.0)
     assert run["status"] == "reached", run["reason"]
     assert nav.stats.squeezes == 1 and run["collisions"] == 0
-    # And back again: the robot has now stood in the door, whose cells block only on its bare
-    # radius, so the plain inflation plans through it (no second squeeze), for any navigator.
-    nav.set_goal(Pose2D(1.0, 1.5, math.pi))
+    nav.set_goal(Pose2D(1.0, 1.5, math.pi))  # and back again
     run = closed_loop(nav, world, robot, max_t=90.0)
     assert run["status"] == "reached", run["reason"]
-    assert nav.stats.squeezes == 1 and run["collisions"] == 0
+    assert nav.stats.squeezes == 2 and run["collisions"] == 0
+    # Without squeezing, the plain grid has no connection, but the robot has now stood in the
+    # door: the plan goes through those cells, open down to its bare radius.
     strict = Navigator(replace(nav.config, squeeze_margin_m=None), nav.map)
     strict.set_goal(Pose2D(5.0, 1.5, 0.0))
-    assert closed_loop(strict, world, Unicycle(Pose2D(1.0, 1.5, 0.0)), max_t=90.0)["status"] == "reached"
+    run = closed_loop(strict, world, Unicycle(Pose2D(1.0, 1.5, 0.0)), max_t=90.0)
+    assert run["status"] == "reached" and run["collisions"] == 0, run["reason"]
+    assert strict.stats.relaxed_plans == 1 and strict.stats.squeezes == 0
 
 
 def test_a_door_driven_through_stays_open_when_a_later_scan_narrows_it():
@@ -143,9 +144,8 @@ def test_a_door_driven_through_stays_open_when_a_later_scan_narrows_it():
         world.box(2.95, 1.15, 3.05, 1.25)  # the door's post, 10 cm wider than scanned before
         for _ in range(5):
             nav.observe_scan(world.scan(Pose2D(3.5, 1.5, math.pi), n_rays=720), Pose2D(3.5, 1.5, math.pi))
-        g = nav.map.cost_grid()
-        plain = build_cost_grid(g.state, g.origin_xy, g.resolution, g.inflation_radius_m)
-        assert plain.blocked_at(np.array([[3.0, y] for y in np.arange(1.2, 1.85, 0.05)])).all()  # closed without the layer
+        door = np.array([[3.0, y] for y in np.arange(1.2, 1.85, 0.05)])
+        assert nav.map.cost_grid().blocked_at(door).all()  # the plain grid is cut at the door
         nav.set_goal(Pose2D(1.0, 1.5, math.pi))
         return closed_loop(nav, world, robot, max_t=90.0)
 

@@ -6,7 +6,6 @@ import pytest
 from navigation.errors import NavigationError
 from navigation.grid import FREE, OCCUPIED, UNKNOWN
 from navigation.occupancy import OccupancyConfig, OccupancyMap, render_map_rgb
-from navigation.planning import goal_problem
 from navigation.types import DepthPoints, Pose2D, Scan
 from tests.navigation.synthetic import World
 
@@ -104,24 +103,26 @@ def test_camera_seen_since_counts_only_later_depth_frames_and_survives_growth():
     assert omap.camera_seen.sum() == 2 and since.sum() == 1
 
 
-def test_cells_the_robot_stood_on_block_only_on_its_bare_radius_and_survive_growth():
+def test_cells_the_robot_stood_on_open_to_its_bare_radius_on_the_relaxed_grid_and_survive_growth():
     world = World.empty(4.0, 3.0)
     omap = OccupancyMap(OccupancyConfig(initial_half_size_m=1.0), center_xy=(1.0, 1.5))
     pose = Pose2D(1.0, 0.32, 0.0)  # 0.25 m clearance to the south wall: inside radius + margin, outside the radius
     omap.integrate_scan(world.scan(pose, n_rays=360), pose)
     grid = omap.cost_grid()
     stood, beside = np.array([1.0, 0.32]), np.array([1.3, 0.32])  # beside: as near the wall, never stood on
-    assert not grid.blocked_at(stood) and grid.blocked_at(beside)
-    assert grid.required_clearance_m(grid.world_to_cell(stood)) == pytest.approx(0.225)
-    assert goal_problem(grid, *stood) is None and "clearance" in goal_problem(grid, *beside)
-    assert grid.with_inflation(0.4).blocked_at(beside) and not grid.with_inflation(0.4).blocked_at(stood)
+    assert grid.blocked_at(stood) and grid.blocked_at(beside)  # the plain grid is as before
+    relaxed = grid.relaxed()
+    assert not relaxed.blocked_at(stood) and relaxed.blocked_at(beside)
+    assert relaxed.relaxed() is relaxed and relaxed.traversed is None
+    wide = grid.with_inflation(0.4).relaxed()  # a wider inflation keeps the layer
+    assert not wide.blocked_at(stood) and wide.blocked_at(beside)
     # growing the map keeps the layer aligned with its cells
     far = Pose2D(3.5, 2.5, 0.0)
     omap.integrate_scan(world.scan(far, n_rays=360), far)
-    assert not omap.cost_grid().blocked_at(stood) and omap.cost_grid().blocked_at(beside)
-    # off: inflated like any other cell
+    assert not omap.cost_grid().relaxed().blocked_at(stood) and omap.cost_grid().relaxed().blocked_at(beside)
+    # off: no layer, the relaxed grid is the plain one
     plain = OccupancyMap(OccupancyConfig(initial_half_size_m=1.0, traversed_margin_m=None), center_xy=(1.0, 1.5))
     plain.integrate_scan(world.scan(pose, n_rays=360), pose)
-    assert plain.cost_grid().blocked_at(stood) and plain.cost_grid().traversed is None
+    assert plain.cost_grid().traversed is None and plain.cost_grid().relaxed().blocked_at(stood)
     with pytest.raises(NavigationError, match="traversed_margin_m"):
         OccupancyConfig(traversed_margin_m=0.1)

@@ -299,9 +299,7 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0)
     (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
     first, searched = rec["visits"][:2], rec["visits"][2:]
-    # (a candidate whose view pose the filling map keeps closing is not looked at: no score either)
-    assert all("search" not in v and (v.get("fine_score") or 0.0) == pytest.approx(0.0, abs=0.01) for v in first), rec["visits"]
-    assert any(v["status"] == "looked" for v in first), rec["visits"]
+    assert all("search" not in v and v["fine_score"] == pytest.approx(0.0, abs=0.01) for v in first), rec["visits"]
     assert searched and all(v["search"] == "unseen" for v in searched), rec["reason"]
     assert searched[0]["coarse_score"] > 0.15 and searched[0]["status"] == "looked"  # above tau, the bar with no possible goal
     assert rec["goal_error_m"] is not None, rec["reason"]
