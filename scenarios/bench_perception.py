@@ -28,7 +28,7 @@ from falh.perception.process import PerceptionProcess
 from robot_sim.robot.camera import D435iCamera, D435iConfig
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.bench_queries import PARAPHRASES
-from scenarios.encoder_data import BENCH_SEEDS, NOVEL_MESH_VARIANTS, add_novel_mesh_objects, instance_boxes, views_of
+from scenarios.encoder_data import (BENCH_SEEDS, NOVEL_MESH_VARIANTS, REPORTED_BENCH_SEEDS, TUNING_BENCH_SEEDS,                                     add_novel_mesh_objects, instance_boxes, views_of)
 from scenarios.encoder_texts import training_texts
 from scenarios.sim_views import ViewConfig, template_for_seed
 
@@ -39,10 +39,9 @@ TARGETS = {"top1": 0.70, "top3": 0.90, "paraphrase_top1": 0.60, "image_top1": 0.
 
 @dataclass(frozen=True)
 class BenchConfig:
-    n_apartments: int = 4
-    # Index of the first benchmark seed used. The reported figures use 0 (seeds 0-3); tuning
-    # thresholds uses a later, disjoint block (e.g. 4) so the reported seeds stay unseen.
-    first_seed: int = 0
+    # Apartment seeds rendered. The reported figures use REPORTED_BENCH_SEEDS; settings are chosen
+    # on TUNING_BENCH_SEEDS (e.g. seeds=tuple(range(4, 12))), so the reported seeds stay unseen.
+    seeds: tuple[int, ...] = REPORTED_BENCH_SEEDS
     views_per_apartment: int = 12
     targeted_fraction: float = 0.75
     min_target_px: int = 100  # targets smaller than a 10x10 patch are not asked for
@@ -62,9 +61,14 @@ class BenchFrame:
 
 
 def bench_seeds(cfg: BenchConfig) -> list[int]:
-    seeds = list(BENCH_SEEDS[cfg.first_seed: cfg.first_seed + cfg.n_apartments])
-    if len(seeds) < cfg.n_apartments:
-        raise ValueError(f"only {len(BENCH_SEEDS)} benchmark seeds exist; asked for {cfg.n_apartments} from index {cfg.first_seed}")
+    """The seeds, checked: a training or validation apartment would flatter the figures."""
+    seeds = list(cfg.seeds)
+    outside = [s for s in seeds if s not in BENCH_SEEDS]
+    if not seeds or outside:
+        raise ValueError(f"benchmark seeds must be a non-empty subset of {BENCH_SEEDS[0]}-{BENCH_SEEDS[-1]} "
+                         f"(the rest are training or validation apartments); got {outside or 'none'}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"benchmark seeds repeat: {seeds}")
     return seeds
 
 
@@ -234,7 +238,8 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
     out["fps"] = round(n_frames / pipeline_s, 2) if pipeline_s else float("nan")
     out.update({"frames": n_frames, "gt_instances": n_gt, "masks_per_frame": round(n_masks / max(1, n_frames), 2),
                 "queries": {k: len(v) for k, v in hits.items() if not k.endswith("_strict")},
-                "seeds": bench_seeds(cfg), "sensor_noise": cfg.sensor_noise,
+                "seeds": bench_seeds(cfg), "tuning_seeds": sorted(set(bench_seeds(cfg)) & set(TUNING_BENCH_SEEDS)),
+                "sensor_noise": cfg.sensor_noise,
                 "render_s": round(render_s, 1), "targets": TARGETS,
                 "passed": {k: bool(out[k] >= v) for k, v in TARGETS.items() if out.get(k) == out.get(k)}})
     return out
@@ -255,7 +260,7 @@ def _reference_crop(frames: list[BenchFrame], f_idx: int, body: int) -> np.ndarr
     return np.ascontiguousarray(best.view.rgb[y0:y1, x0:x1])
 
 
-def run_perception_bench(cfg: BenchConfig = BenchConfig(n_apartments=2, views_per_apartment=10), warmup: int = 2,
+def run_perception_bench(cfg: BenchConfig = BenchConfig(seeds=(0, 1), views_per_apartment=10), warmup: int = 2,
                          workers: int = 2) -> dict:
     """Masks + encoding per frame at 424x240 (the pipeline the memory thread runs): the latency in
     one process, and the throughput of `workers` processes taking frames in turn (one per core:

@@ -26,8 +26,15 @@ from scenarios.sim_views import NO_BODY, Lighting, SimView, ViewConfig, camera_p
 
 TRAIN_SEEDS = tuple(range(100, 164))
 VALIDATION_SEEDS = tuple(range(900, 906))
-BENCH_SEEDS = tuple(range(0, 20))
+BENCH_SEEDS = tuple(range(0, 40))
+# Benchmark seeds that settings were chosen on (sessions 3-24), so never part of a reported figure.
+TUNING_BENCH_SEEDS = tuple(range(4, 20))
+# The reported retrieval figures: seeds 0-3 (the only reported block until session 25) and 20-35,
+# never used to choose anything. Four flats gave ~130 text and ~90 image queries, a standard
+# error of 3-5 points: too coarse to tell a 0.87 from a 0.90.
+REPORTED_BENCH_SEEDS = (0, 1, 2, 3) + tuple(range(20, 36))
 assert not (set(TRAIN_SEEDS) & set(VALIDATION_SEEDS)) and not (set(TRAIN_SEEDS) | set(VALIDATION_SEEDS)) & set(BENCH_SEEDS)
+assert set(REPORTED_BENCH_SEEDS) <= set(BENCH_SEEDS) and not set(REPORTED_BENCH_SEEDS) & set(TUNING_BENCH_SEEDS)
 
 # (category, variant): one mesh of every category that has two distinct meshes.
 NOVEL_MESH_VARIANTS = frozenset({("mug", "pybullet-white"), ("bottle", "yellow"), ("spray bottle", "white"),

@@ -31,3 +31,19 @@ def positive_float(text: str) -> float:
     if not value > 0 or value != value or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a positive finite number, got {text!r}")
     return value
+
+
+def seed_ranges(text: str) -> tuple[int, ...]:
+    """Seed lists as people write them: '0-3,20-35' or '5'."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first = non_negative_int(lo)
+            last = non_negative_int(hi) if sep else first
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"expected seeds like '0-3,20-35', got {text!r}") from None
+        if last < first:
+            raise argparse.ArgumentTypeError(f"seed range {part.strip()!r} runs backwards")
+        seeds.extend(range(first, last + 1))
+    return tuple(seeds)

@@ -6,10 +6,10 @@ Speed and size goals live here, not in timed tests. Each benchmark is one entry 
 from __future__ import annotations
 
 import argparse
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
-from scenarios.commands._args import non_negative_int, positive_int
+from scenarios.commands._args import non_negative_int, positive_int, seed_ranges
 
 NAME = "bench"
 HELP = "run a benchmark (memory, ...) and report its figures"
@@ -55,7 +55,10 @@ def _retrieval(args: argparse.Namespace) -> dict:
     from scenarios.bench_perception import BenchConfig, run_retrieval_bench
 
     name, perception = _perception_config(args)
-    result = run_retrieval_bench(BenchConfig(perception=perception, sensor_noise=args.sensor_noise))
+    cfg = BenchConfig(perception=perception, sensor_noise=args.sensor_noise)
+    if args.seeds is not None:
+        cfg = replace(cfg, seeds=args.seeds)
+    result = run_retrieval_bench(cfg)
     result["preset"] = name
     return result
 
@@ -64,13 +67,16 @@ def _retrieval_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sensor-noise", action="store_true",
                         help="retrieval: pass the frames through the robot's D435i sensor model (depth noise, "
                              "holes, RGB noise), as the closed loop sees them")
+    parser.add_argument("--seeds", type=seed_ranges, default=None, metavar="LIST",
+                        help="retrieval: apartment seeds, e.g. '0-3,20-35' (default: the reported set "
+                             "0-3,20-35; settings are tuned on 4-19, never on the reported set)")
 
 
 def _perception(args: argparse.Namespace) -> dict:
     from scenarios.bench_perception import BenchConfig, run_perception_bench
 
     name, perception = _perception_config(args)
-    result = run_perception_bench(BenchConfig(n_apartments=2, views_per_apartment=10, perception=perception),
+    result = run_perception_bench(BenchConfig(seeds=(0, 1), views_per_apartment=10, perception=perception),
                                   workers=args.perception_workers)
     result["preset"] = name
     return result

@@ -37,3 +37,32 @@ def test_near_duplicate_paraphrases_are_recognised():
     assert near_training_text("a twisty puzzle cube", training)
     assert not near_training_text("a colourful cube toy to solve", training)
     assert not near_training_text("my coffee cup", training)  # one shared content word is not a copy
+
+
+def test_the_reported_seeds_exclude_the_tuning_seeds_and_training_apartments():
+    from scenarios.bench_perception import BenchConfig, bench_seeds
+    from scenarios.encoder_data import TRAIN_SEEDS, TUNING_BENCH_SEEDS
+
+    reported = bench_seeds(BenchConfig())
+    assert len(reported) >= 16 and not set(reported) & set(TUNING_BENCH_SEEDS)
+    for bad in ((TRAIN_SEEDS[0],), (), (0, 0)):
+        try:
+            bench_seeds(BenchConfig(seeds=bad))
+        except ValueError as exc:
+            assert "seeds" in str(exc)
+        else:
+            raise AssertionError(f"seeds {bad} were accepted")
+
+
+def test_seed_lists_parse_as_written():
+    import argparse
+
+    import pytest
+
+    from scenarios.commands._args import seed_ranges
+
+    assert seed_ranges("0-3,20-22") == (0, 1, 2, 3, 20, 21, 22)
+    assert seed_ranges("5") == (5,)
+    for bad in ("3-1", "a-b", "1,,2"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            seed_ranges(bad)
