@@ -73,6 +73,12 @@ class PerceptionConfig:
     # 0.86, and top-1 from 0.62 to 0.74 (1 px: 0.71, 3 px: 0.72). Clean renders have no such
     # holes, so nothing changes there. 0 = off.
     mask_hole_grow_px: int = 2
+    # Masks that reach this many pixels from the image's edge are carried over those last pixels
+    # where the depth is continuous (no jump of 3 % + 2 cm, the segmenters' depth-edge test). The
+    # geometric segmenters leave the rim out (no central-difference normal, so no plane label
+    # there), which cut up to a fifth off an object at the frame's edge; a mask already covering
+    # the rim (SAM's) is unchanged. Bench seeds 4-19, clean: see docs/models.md (session 25). 0 = off.
+    mask_rim_px: int = 2
     # Crops of masks whose long side is under crop_context_below_px take crop_context x that side
     # of surroundings on every side (falh/perception/crops.py). Clean depth only: under depth
     # noise the masks already reach mask_hole_grow_px past the object's rim, and the margin on
@@ -99,6 +105,7 @@ class PerceptionConfig:
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
         _check(self.mask_hole_grow_px >= 0, "perception.mask_hole_grow_px", "must be >= 0")
+        _check(self.mask_rim_px >= 0, "perception.mask_rim_px", "must be >= 0")
         _check(0.0 <= self.crop_context <= 1.0, "perception.crop_context", "must be in [0, 1]")
         _check(self.crop_context_below_px >= 0, "perception.crop_context_below_px", "must be >= 0")
         _check(math.isfinite(self.depth_noise_k) and self.depth_noise_k >= 0, "perception.depth_noise_k",

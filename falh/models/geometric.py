@@ -24,12 +24,11 @@ from falh.config import PerceptionConfig
 from falh.frames import RGBDFrame
 from falh.perception.crops import box_to_pixels
 from falh.perception.interfaces import BoxSet, MaskSet
-from falh.perception.merge import mean_over_masks
+from falh.perception.merge import DEPTH_STEP_ABS_M, DEPTH_STEP_REL, mean_over_masks
 
-# Depth noise of a D435i-class sensor at 1-4 m is ~1 % of range; a jump of 3 % + 2 cm between
-# neighbouring pixels is a surface boundary, not noise.
-DEPTH_EDGE_REL = 0.03
-DEPTH_EDGE_ABS_M = 0.02
+# A jump of 3 % + 2 cm between neighbouring pixels is a surface boundary (falh.perception.merge).
+DEPTH_EDGE_REL = DEPTH_STEP_REL
+DEPTH_EDGE_ABS_M = DEPTH_STEP_ABS_M
 # A "large plane" covers >= 1.2 % of the image (~1200 px at 424x240): floors, walls, table tops.
 # Object faces are smaller at the distances the robot sees them from.
 PLANE_MIN_FRACTION = 0.012

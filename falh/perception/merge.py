@@ -16,6 +16,11 @@ import numpy as np
 
 from falh.config import PerceptionConfig
 
+# Depth noise of a D435i-class sensor at 1-4 m is ~1 % of range; a jump of 3 % + 2 cm between
+# neighbouring pixels is a surface boundary, not noise (also the geometric segmenters' edge test).
+DEPTH_STEP_REL = 0.03
+DEPTH_STEP_ABS_M = 0.02
+
 _KERNEL3 = np.ones((3, 3), np.uint8)
 
 SOURCE_BOX = "box"
@@ -189,3 +194,29 @@ def grow_into_depth_holes(masks: np.ndarray, depth: np.ndarray, grow_px: int) ->
         window = mask[y0:y1, x0:x1]  # a view: growing it grows the mask
         window |= cv2.dilate(window.astype(np.uint8), kernel).astype(bool) & holes[y0:y1, x0:x1]
     return grown
+
+
+def extend_over_image_rim(masks: np.ndarray, depth: np.ndarray, rim_px: int) -> np.ndarray:
+    """Each rim pixel joins the masks holding the first pixel inside the rim on its row (top and
+    bottom) or column (left and right) when the two depths are continuous: segmenters that
+    cannot judge the rim leave it out, and an object at the frame's edge then loses a strip of
+    itself. Rows first, so the corners follow the extended rows."""
+    if rim_px <= 0 or not len(masks):
+        return masks
+    height, width = depth.shape
+    if min(height, width) <= 2 * rim_px:
+        return masks
+    d = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan).astype(np.float32)
+
+    def continuous(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        with np.errstate(invalid="ignore"):
+            return np.abs(a - b) <= DEPTH_STEP_REL * np.minimum(a, b) + DEPTH_STEP_ABS_M  # NaN -> False
+
+    out = masks.copy()
+    for r in range(rim_px):
+        for rim, inner in ((r, rim_px), (height - 1 - r, height - 1 - rim_px)):
+            out[:, rim, :] |= out[:, inner, :] & continuous(d[rim], d[inner])
+    for c in range(rim_px):
+        for rim, inner in ((c, rim_px), (width - 1 - c, width - 1 - rim_px)):
+            out[:, :, rim] |= out[:, :, inner] & continuous(d[:, rim], d[:, inner])
+    return out

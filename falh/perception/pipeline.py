@@ -25,7 +25,8 @@ from falh.perception.interfaces import (
     check_features,
     check_masks,
 )
-from falh.perception.merge import add_adjacent_unions, grow_into_depth_holes, mean_over_masks, merge_masks
+from falh.perception.merge import (add_adjacent_unions, extend_over_image_rim, grow_into_depth_holes, mean_over_masks,
+                                   merge_masks)
 
 
 def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
@@ -130,8 +131,8 @@ class PerceptionPipeline:
         return filtered
 
     def segment(self, frame: RGBDFrame):
-        """The prompt-free masks of equation (1) plus adjacent-fragment unions, grown over the
-        depth holes at their rims, before encoding (also used to render training crops that look
+        """The prompt-free masks of equation (1) plus adjacent-fragment unions, carried over the
+        image's rim and grown over the depth holes at their rims, before encoding (also used to render training crops that look
         like the pipeline's own)."""
         frame = self.prepared(frame)
         boxes = self.box_proposer.propose(frame)
@@ -145,11 +146,16 @@ class PerceptionPipeline:
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
         merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
         merged = add_adjacent_unions(merged, self.config)
-        grown = grow_into_depth_holes(merged.masks, frame.depth, self.config.mask_hole_grow_px)
-        return dataclasses.replace(merged, masks=grown)
+        return dataclasses.replace(merged, masks=self._finish_masks(merged.masks, frame))
+
+    def _finish_masks(self, masks: np.ndarray, prepared: RGBDFrame) -> np.ndarray:
+        """Over the image's rim, then over the depth holes at the masks' own rims (a rim pixel
+        without depth is then reached from the extended mask)."""
+        masks = extend_over_image_rim(masks, prepared.depth, self.config.mask_rim_px)
+        return grow_into_depth_holes(masks, prepared.depth, self.config.mask_hole_grow_px)
 
     def segment_boxes(self, frame: RGBDFrame, boxes: np.ndarray) -> np.ndarray:
         """Box-guided masks for given boxes (a detector's), prepared and grown as segment()'s are."""
         prepared = self.prepared(frame)
         masks = check_masks(self.box_segmenter.segment_boxes(prepared, boxes), frame.shape, "box segmenter")
-        return grow_into_depth_holes(masks, prepared.depth, self.config.mask_hole_grow_px)
+        return self._finish_masks(masks, prepared)

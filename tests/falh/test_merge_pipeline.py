@@ -161,6 +161,24 @@ def test_masks_grow_over_depth_holes_but_not_onto_valid_depth():
     assert np.array_equal(grow_into_depth_holes(inner[None], np.full((H, W), 2.0, np.float32), 2)[0], inner)
 
 
+def test_masks_at_the_frame_edge_are_carried_over_the_rim_where_depth_is_continuous():
+    from falh.perception.merge import extend_over_image_rim
+
+    depth = np.full((H, W), 2.0, np.float32)
+    depth[:, :2] = 3.0  # left rim: the wall behind, a depth jump
+    depth[H - 2:, 40:44] = np.nan  # bottom rim: no depth under part of the mask
+    at_bottom = rect(30, 50, 50, H - 2)  # (x0, y0, x1, y1): ends where the segmenter's rim begins
+    at_left = rect(2, 10, 12, 20)
+    inside = rect(20, 20, 30, 30)
+    out = extend_over_image_rim(np.stack([at_bottom, at_left, inside]), depth, 2)
+    # carried down to the last row, except where the rim has no depth
+    assert np.array_equal(out[0], at_bottom | (rect(30, H - 2, 50, H) & ~np.isnan(depth)))
+    assert np.array_equal(out[1], at_left)  # the rim beyond it is farther: another surface
+    assert np.array_equal(out[2], inside)
+    assert np.array_equal(extend_over_image_rim(at_bottom[None], depth, 0)[0], at_bottom)
+    assert not (extend_over_image_rim(at_bottom[None], np.full((H, W), np.nan, np.float32), 2)[0] & ~at_bottom).any()
+
+
 def test_small_masks_are_cropped_with_context_on_clean_depth_only():
     import pytest
 
