@@ -31,8 +31,9 @@ class ObjectnessTrainConfig:
     n_train_apartments: int = 64
     n_val_apartments: int = 6
     data: ObjectnessDataConfig = field(default_factory=ObjectnessDataConfig)
-    # 24: validation objects found 0.72 -> 0.79 from 12 epochs (object IoU 0.60 -> 0.71).
-    epochs: int = 24
+    # Validation objects found: 0.72 at 12 epochs, 0.79 at 24, 0.83 at 48 (object IoU 0.60, 0.71,
+    # 0.71; session 25, docs/models.md).
+    epochs: int = 48
     batch: int = 8
     lr: float = 3e-3
     # Objects are ~4 % of the pixels; without weight the map under-covers their rims.
