@@ -28,7 +28,8 @@ from falh.perception.process import PerceptionProcess
 from robot_sim.robot.camera import D435iCamera, D435iConfig
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.bench_queries import PARAPHRASES
-from scenarios.encoder_data import (BENCH_SEEDS, NOVEL_MESH_VARIANTS, REPORTED_BENCH_SEEDS, TUNING_BENCH_SEEDS,                                     add_novel_mesh_objects, instance_boxes, views_of)
+from scenarios.encoder_data import (BENCH_SEEDS, NOVEL_MESH_VARIANTS, REPORTED_BENCH_SEEDS, TUNING_BENCH_SEEDS,
+                                    add_novel_mesh_objects, instance_boxes, views_of)
 from scenarios.encoder_texts import training_texts
 from scenarios.sim_views import ViewConfig, template_for_seed
 

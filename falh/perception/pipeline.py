@@ -132,8 +132,8 @@ class PerceptionPipeline:
 
     def segment(self, frame: RGBDFrame):
         """The prompt-free masks of equation (1) plus adjacent-fragment unions, carried over the
-        image's rim and grown over the depth holes at their rims, before encoding (also used to render training crops that look
-        like the pipeline's own)."""
+        image's rim and grown over the depth holes at their rims, before encoding (also used to
+        render training crops that look like the pipeline's own)."""
         frame = self.prepared(frame)
         boxes = self.box_proposer.propose(frame)
         if len(boxes):
