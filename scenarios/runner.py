@@ -43,7 +43,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario
 
 
 CANDIDATE_CHECKS = ("view", "object")
-GOAL_RANKS = ("fine", "memory")
+GOAL_RANKS = ("fine", "memory", "fused")  # EpisodeRunner._GOAL_RANKERS maps each to its method
 
 
 @dataclass(frozen=True)
@@ -116,10 +116,16 @@ class RunnerConfig:
     # "object" (needs localizer.object_separation_m > 0, so candidates carry their object's
     # point): approach the object, confirm it from close by, rank confirmed objects by memory.
     candidate_check: str = "view"
-    # How the view check picks among its possible goals: "fine", the best fine-search score, or
+    # How the view check picks among its possible goals: "fine", the best fine-search score;
     # "memory", the best score any stored view gives a mask near the goal (the memory's max over
-    # many views ranked the static suite's objects right for 35/50 queries after exploration).
-    goal_rank: str = "fine"
+    # many views ranked the static suite's objects right for 35/50 queries after exploration); or
+    # "fused", (1 - w) fine + w coarse with w = goal_rank_coarse_weight, where coarse is the score
+    # of the cell the view was taken for, counted only when the goal lies within same_goal_m of
+    # that cell's memory point (the view then confirms what the memory stored; else fine alone).
+    # One view's fine score is noisy; the cell's score is the best over the views stored there.
+    # w = 0.5 was chosen on the tuning suite's records (docs/scenarios.md, session 26).
+    goal_rank: str = "fused"
+    goal_rank_coarse_weight: float = 0.5
     # Checking a candidate object from close by: a mask whose world point lies this near the
     # memory's point for it is that object; and it is confirmed when it scores at most
     # verify_margin below the memory's score (90 % of true matches in the session-4 suites
@@ -139,6 +145,8 @@ class RunnerConfig:
             raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
         if self.goal_rank not in GOAL_RANKS:
             raise ScenarioError(f"runner.goal_rank: {self.goal_rank!r} is not one of {', '.join(GOAL_RANKS)}")
+        if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
+            raise ScenarioError(f"runner.goal_rank_coarse_weight: need 0 <= w <= 1, got {self.goal_rank_coarse_weight}")
 
 
 @dataclass
@@ -569,14 +577,33 @@ class EpisodeRunner:
 
     def _goal_rank(self, possible: list, encoded) -> list[float] | None:
         """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""
-        if self.config.goal_rank == "fine" or not possible:
+        if not possible:
             return None
+        return self._GOAL_RANKERS[self.config.goal_rank](self, possible, encoded)
+
+    def _rank_by_fine(self, possible: list, encoded) -> None:
+        return None
+
+    def _rank_by_memory(self, possible: list, encoded) -> list[float]:
         snap = self.thread.snapshot()
         rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
                              initial=-np.inf)) for found, _ in possible]
         for (_, visit), score in zip(possible, rank):
             visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
         return rank
+
+    def _rank_fused(self, possible: list, encoded) -> list[float]:
+        w = self.config.goal_rank_coarse_weight
+        rank = []
+        for found, visit in possible:
+            memory_xyz = visit.get("memory_xyz")
+            on_memory_point = memory_xyz is not None and float(np.linalg.norm(
+                np.asarray(memory_xyz, dtype=float) - np.asarray(found.goal.aabb_center, dtype=float))) <= self.config.same_goal_m
+            rank.append((1.0 - w) * found.score + w * visit["coarse_score"] if on_memory_point else float(found.score))
+            visit["rank_score"] = round(rank[-1], 4)
+        return rank
+
+    _GOAL_RANKERS = {"fine": _rank_by_fine, "memory": _rank_by_memory, "fused": _rank_fused}
 
     def _choose_goal(self, possible: list, encoded, deadline: float, rank: list[float] | None = None):
         """The possible goal ranked best (by `rank`, else by its fine-search score over every

@@ -241,6 +241,31 @@ def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch
     assert all("goal_object" in v and (v["goal_object"] is None or isinstance(v["goal_object"], str)) for v in possible)
 
 
+def test_fused_goal_rank_adds_the_cells_score_only_where_the_view_found_the_memorys_object():
+    """goal_rank="fused": a view whose goal lies on its cell's memory point is ranked by
+    (1 - w) fine + w coarse; a view that found something else keeps its fine score."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import GOAL_RANKS, EpisodeRunner, RunnerConfig
+
+    assert tuple(EpisodeRunner._GOAL_RANKERS) == GOAL_RANKS
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig(goal_rank="fused", goal_rank_coarse_weight=0.3)
+    view = lambda score, goal: SimpleNamespace(score=score, goal=SimpleNamespace(aabb_center=np.array(goal)))  # noqa: E731
+    # The hammer's view (fine 0.426) confirms a cell the memory scored 0.60; the scissors' view
+    # (0.430) was taken for a cell whose memory point is a metre away.
+    hammer = (view(0.426, [1.0, 0.0, 0.5]), {"coarse_score": 0.60, "memory_xyz": [1.1, 0.1, 0.5]})
+    scissors = (view(0.430, [3.0, 0.0, 0.5]), {"coarse_score": 0.70, "memory_xyz": [4.0, 0.0, 0.5]})
+    unknown = (view(0.420, [5.0, 0.0, 0.5]), {"coarse_score": 0.90})  # no memory point: fine alone
+    rank = runner._goal_rank([hammer, scissors, unknown], None)
+    assert rank == pytest.approx([0.7 * 0.426 + 0.3 * 0.60, 0.430, 0.420])
+    assert int(np.argmax(rank)) == 0 and hammer[1]["rank_score"] == pytest.approx(rank[0], abs=1e-4)
+    runner.config = RunnerConfig(goal_rank="fine")  # the paper: the fine scores decide
+    assert runner._goal_rank([hammer, scissors, unknown], None) is None
+    with pytest.raises(ScenarioError, match="goal_rank_coarse_weight"):
+        RunnerConfig(goal_rank="fused", goal_rank_coarse_weight=1.5)
+
+
 def test_scored_visits_name_the_object_under_each_goal():
     from types import SimpleNamespace
 
