@@ -417,6 +417,7 @@ class EpisodeRunner:
             kind = "confirmed" if verified else "seen (none confirmed)"
             chosen = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
+            self._memory_near_goals(possible, encoded)
             rank = self._goal_rank(possible, encoded)
             final = self._choose_goal(possible, encoded, deadline, rank=rank)
             chosen = None if final is None else (
@@ -584,13 +585,20 @@ class EpisodeRunner:
     def _rank_by_fine(self, possible: list, encoded) -> None:
         return None
 
-    def _rank_by_memory(self, possible: list, encoded) -> list[float]:
+    def _memory_near_goals(self, possible: list, encoded) -> None:
+        """Per possible goal, what the stored views say of a mask near it (visit["memory_score"]:
+        the best; "memory_views" / "memory_mean": how many views hold one and their mean best),
+        recorded for every goal rank so that other choices can be screened on the records."""
         snap = self.thread.snapshot()
-        rank = [float(np.max(snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m),
-                             initial=-np.inf)) for found, _ in possible]
-        for (_, visit), score in zip(possible, rank):
-            visit["memory_score"] = round(score, 4) if math.isfinite(score) else None
-        return rank
+        for found, visit in possible:
+            near = snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m)
+            near = near[np.isfinite(near)]
+            visit["memory_score"] = round(float(near.max()), 4) if len(near) else None
+            visit["memory_views"] = int(len(near))
+            visit["memory_mean"] = round(float(near.mean()), 4) if len(near) else None
+
+    def _rank_by_memory(self, possible: list, encoded) -> list[float]:
+        return [-np.inf if visit.get("memory_score") is None else visit["memory_score"] for _, visit in possible]
 
     def _rank_fused(self, possible: list, encoded) -> list[float]:
         w = self.config.goal_rank_coarse_weight

@@ -219,7 +219,8 @@ def test_a_confident_view_ends_the_search_only_when_no_other_object_scores_highe
 
 
 def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch):
-    """goal_rank="memory": each possible goal gets the memory's best score for a mask near it."""
+    """goal_rank="memory": each possible goal gets the memory's best score for a mask near it
+    (recorded for every goal rank)."""
     import dataclasses
 
     from falh.config import preset
@@ -237,6 +238,9 @@ def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch
     # its lifted cluster); which goals come up depends on OMPL's process-wide RNG, which earlier
     # episodes in this process have advanced, so only the form is checked here.
     assert all("memory_score" in v and (v["memory_score"] is None or -1.0 <= v["memory_score"] <= 1.0) for v in possible)
+    for v in possible:  # how many stored views back the goal, and their mean verdict
+        assert (v["memory_views"] == 0) == (v["memory_score"] is None) == (v["memory_mean"] is None)
+        assert v["memory_score"] is None or v["memory_mean"] <= v["memory_score"] + 1e-4
     # Each goal names the object it lay on (scoring side), or None for furniture and structure.
     assert all("goal_object" in v and (v["goal_object"] is None or isinstance(v["goal_object"], str)) for v in possible)
 
