@@ -150,12 +150,17 @@ class LocalMapMatcher:
         """Mean point-to-line distance of a scan placed at `pose`, each point's capped at cap_m
         (a point with no visible map surface within cap_m counts as cap_m): how well that pose
         explains the scan, comparable between two poses of the same scan."""
+        return float(np.mean(self.point_residuals(points_base, pose, cap_m)))
+
+    def point_residuals(self, points_base: np.ndarray, pose: np.ndarray, cap_m: float) -> np.ndarray:
+        """Per scan point, its capped point-to-line distance at `pose` (cap_m: no visible map
+        surface within cap_m)."""
         if self._tree is None or len(points_base) == 0:
             raise SimError("fit_residual needs a map and a non-empty scan")
         world, idx, ok = self._nearest_visible(points_base, pose, cap_m)
         r = np.full(len(points_base), cap_m)
         r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[idx[ok]], world[ok] - self._map_pts[idx[ok]])), cap_m)
-        return float(np.mean(r))
+        return r
 
     def _nearest_visible(self, points_base: np.ndarray, pose: np.ndarray, gate_m: float):
         """The scan in the odom frame at `pose`, each point's nearest map point within gate_m, and
@@ -235,7 +240,11 @@ class LidarOdometryConfig:
     # the prediction as at the registration (mean capped residual 0.053 against 0.049 m); in the
     # slip against a low block, 0.05 against 0.016 m. A recovering registration must explain the
     # scan recovery_min_fit_ratio times better than the prediction does (residuals capped at
-    # recovery_fit_cap_m).
+    # recovery_fit_cap_m), over the scan points that either pose explains. In tuning/405 the
+    # wheels slipped while the robot turned against an obstacle; at the truth most of the scan
+    # had no map surface within the cap (mean capped residual 0.078 m, 0.1 at the prediction),
+    # so the ratio over all points stayed at 1.2-1.3 and registrations right to 2 cm were
+    # refused for the rest of the episode (pose error 0.4 m, later 1.2 m).
     recovery_after_gated: int = 5
     recovery_max_sigma_m: float = 0.05
     recovery_max_rms_m: float = 0.05
@@ -377,9 +386,14 @@ class LidarOdometry:
             return False
         if _distance_to_polyline(result.pose[:2], np.array(self._path_since_update)) > cfg.recovery_slack_m:
             return False
-        at_prediction = self.matcher.fit_residual(points_base, self.ekf.x[:3], cfg.recovery_fit_cap_m)
-        at_registration = self.matcher.fit_residual(points_base, result.pose, cfg.recovery_fit_cap_m)
-        if at_prediction < cfg.recovery_min_fit_ratio * at_registration:
+        at_prediction = self.matcher.point_residuals(points_base, self.ekf.x[:3], cfg.recovery_fit_cap_m)
+        at_registration = self.matcher.point_residuals(points_base, result.pose, cfg.recovery_fit_cap_m)
+        # Only the points that at least one of the two poses explains: points that neither does
+        # (what the local map has not seen yet) add the cap to both sides and pull the ratio to 1.
+        explained = np.minimum(at_prediction, at_registration) < cfg.recovery_fit_cap_m
+        if explained.sum() < self.matcher.cfg.min_correspondences:
+            return False
+        if at_prediction[explained].mean() < cfg.recovery_min_fit_ratio * at_registration[explained].mean():
             return False
         self.ekf.x[:3] = result.pose
         self.ekf.x[2] = wrap_angle(self.ekf.x[2])

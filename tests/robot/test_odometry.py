@@ -235,3 +235,33 @@ def test_wheel_slip_against_a_low_obstacle_does_not_lose_the_pose(recovery_after
             assert error > 0.3 and rig.odometry_stats.gated_out > 20  # the failure the recovery exists for
     finally:
         world.close()
+
+
+def test_recovery_judges_the_fit_on_the_points_either_pose_explains():
+    """After slip, a scan that is mostly new to the local map (tuning/405: most points had no
+    map surface within the cap, even at the truth) still fits far better at the registration
+    than at the prediction on the points that either pose explains: recovery. Over all points
+    the unexplained rest adds the cap to both sides and the ratio falls below the bar."""
+    rng = np.random.default_rng(3)
+    odo = LidarOdometry(LidarOdometryConfig(), MODEL)
+    odo.update_scan(_room_points((0, 0, 0), rng))
+    wheel = 0.05 / MODEL.wheel_radius
+    for _ in range(6):                                   # the wheels report 0.3 m; the robot stayed
+        odo.predict(wheel, wheel, 0.0, 0.1)
+    registration = MatchResult(np.zeros(3), np.diag([0.02 ** 2, 0.02 ** 2, 1e-4]), 300, 0.01, 5)
+    odo.matcher.match = lambda points, initial: registration
+
+    def cluttered(n_new=700):
+        """The room's scan plus points on things the map has never seen (1-1.6 m away)."""
+        angles = rng.uniform(-math.pi, math.pi, n_new)
+        ranges = rng.uniform(1.0, 1.6, n_new)
+        return np.vstack([_room_points((0, 0, 0), rng), np.column_stack([ranges * np.cos(angles), ranges * np.sin(angles)])])
+
+    for _ in range(odo.cfg.recovery_after_gated - 1):
+        odo.update_scan(cluttered())
+    scan = cluttered()
+    cap = odo.cfg.recovery_fit_cap_m
+    over_all = odo.matcher.fit_residual(scan, np.array([0.3, 0, 0]), cap) / odo.matcher.fit_residual(scan, np.zeros(3), cap)
+    assert over_all < odo.cfg.recovery_min_fit_ratio  # the test before session 26 refused this
+    odo.update_scan(scan)
+    assert odo.stats.recoveries == 1 and abs(odo.pose[0]) < 1e-9
