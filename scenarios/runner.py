@@ -123,7 +123,8 @@ class RunnerConfig:
     # of the cell the view was taken for, counted only when the goal lies within same_goal_m of
     # that cell's memory point (the view then confirms what the memory stored; else fine alone).
     # One view's fine score is noisy; the cell's score is the best over the views stored there.
-    # w = 0.5 was chosen on the tuning suite's records (docs/scenarios.md, session 26).
+    # w = 0.5: on the tuning suite's records it won one query and lost one, so it is neutral
+    # there; the reported suites were measured with it (docs/scenarios.md, session 26).
     goal_rank: str = "fused"
     goal_rank_coarse_weight: float = 0.5
     # Checking a candidate object from close by: a mask whose world point lies this near the

@@ -156,7 +156,7 @@ class LocalMapMatcher:
         """Per scan point, its capped point-to-line distance at `pose` (cap_m: no visible map
         surface within cap_m)."""
         if self._tree is None or len(points_base) == 0:
-            raise SimError("fit_residual needs a map and a non-empty scan")
+            raise SimError("a scan fit needs a map and a non-empty scan")
         world, idx, ok = self._nearest_visible(points_base, pose, cap_m)
         r = np.full(len(points_base), cap_m)
         r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[idx[ok]], world[ok] - self._map_pts[idx[ok]])), cap_m)
