@@ -418,8 +418,7 @@ class EpisodeRunner:
             kind = "confirmed" if verified else "seen (none confirmed)"
             chosen = f"best of {len(objects)} objects {kind} at {len(visits)} candidates ({reason})"
         else:
-            self._memory_near_goals(possible, encoded)
-            rank = self._goal_rank(possible, encoded)
+            rank = self._goal_rank(possible, self._memory_near_goals(possible, encoded))
             final = self._choose_goal(possible, encoded, deadline, rank=rank)
             chosen = None if final is None else (
                 "confident match" if final.confident else
@@ -577,31 +576,36 @@ class EpisodeRunner:
         return any(c.score > found.score for c in candidates
                    if c.object_xyz is None or np.linalg.norm(np.asarray(c.object_xyz, dtype=float) - goal) > self.config.same_goal_m)
 
-    def _goal_rank(self, possible: list, encoded) -> list[float] | None:
-        """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`."""
+    def _goal_rank(self, possible: list, memory: list[float] | None) -> list[float] | None:
+        """Keys for the view check's possible goals (None: their fine scores), per `goal_rank`;
+        `memory` holds each goal's best stored-view score (from _memory_near_goals)."""
         if not possible:
             return None
-        return self._GOAL_RANKERS[self.config.goal_rank](self, possible, encoded)
+        return self._GOAL_RANKERS[self.config.goal_rank](self, possible, memory)
 
-    def _rank_by_fine(self, possible: list, encoded) -> None:
+    def _rank_by_fine(self, possible: list, memory) -> None:
         return None
 
-    def _memory_near_goals(self, possible: list, encoded) -> None:
+    def _memory_near_goals(self, possible: list, encoded) -> list[float]:
         """Per possible goal, what the stored views say of a mask near it (visit["memory_score"]:
         the best; "memory_views" / "memory_mean": how many views hold one and their mean best),
-        recorded for every goal rank so that other choices can be screened on the records."""
+        recorded for every goal rank so that other choices can be screened on the records.
+        Returns the unrounded best per goal (-inf: no view holds a mask near it)."""
         snap = self.thread.snapshot()
+        best = []
         for found, visit in possible:
             near = snap.views_near(encoded.vector, found.goal.aabb_center, self.config.verify_radius_m)
             near = near[np.isfinite(near)]
             visit["memory_score"] = round(float(near.max()), 4) if len(near) else None
             visit["memory_views"] = int(len(near))
             visit["memory_mean"] = round(float(near.mean()), 4) if len(near) else None
+            best.append(float(near.max()) if len(near) else -np.inf)
+        return best
 
-    def _rank_by_memory(self, possible: list, encoded) -> list[float]:
-        return [-np.inf if visit.get("memory_score") is None else visit["memory_score"] for _, visit in possible]
+    def _rank_by_memory(self, possible: list, memory: list[float]) -> list[float]:
+        return memory
 
-    def _rank_fused(self, possible: list, encoded) -> list[float]:
+    def _rank_fused(self, possible: list, memory) -> list[float]:
         w = self.config.goal_rank_coarse_weight
         rank = []
         for found, visit in possible:
