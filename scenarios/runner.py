@@ -90,6 +90,18 @@ class RunnerConfig:
     # the robot needs") is chosen again on the current map, up to this many times.
     view_goal_retries: int = 2
     log_period_s: float = 0.5  # Rerun stream rate (sim time)
+    # After exploration, look from close_look_m (or farther, for a low object) at each object-like
+    # place the memory holds (a stored mask whose object prior is at least close_look_min_prior)
+    # that no stored view saw from nearer than close_look_beyond_m, nearest first, within the
+    # exploration's time limit and close_look_budget_s. 0 = off. Why: exploration looks at floor
+    # patches from ~2 m; small objects seen only from there score low, and a look from ~1.2 m
+    # names them (tuning flats, session 27: a mug at memory rank 43 scored 0.45 from 1.3 m, above
+    # every stored mask; docs/scenarios.md).
+    close_look_m: float = 0.0
+    close_look_beyond_m: float = 1.8
+    close_look_min_prior: float = 0.5
+    close_look_cluster_m: float = 0.5  # stored masks this near a better one are the same place
+    close_look_budget_s: float = 150.0
     max_candidates_visited: int = 8
     # When the memory's candidates give no confident match, explore again for up to this many
     # more checks: the places not seen during the query first (a moved object's new place is
@@ -146,6 +158,9 @@ class RunnerConfig:
             raise ScenarioError(f"runner.candidate_check: {self.candidate_check!r} is not one of {', '.join(CANDIDATE_CHECKS)}")
         if self.goal_rank not in GOAL_RANKS:
             raise ScenarioError(f"runner.goal_rank: {self.goal_rank!r} is not one of {', '.join(GOAL_RANKS)}")
+        if self.close_look_m < 0 or (self.close_look_m > 0 and self.close_look_beyond_m <= self.close_look_m):
+            raise ScenarioError(f"runner.close_look_m: need 0 (off) or 0 < close_look_m < close_look_beyond_m, got "
+                                f"{self.close_look_m} and {self.close_look_beyond_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
             raise ScenarioError(f"runner.goal_rank_coarse_weight: need 0 <= w <= 1, got {self.goal_rank_coarse_weight}")
 
@@ -193,6 +208,7 @@ class EpisodeRunner:
         self.progress = progress or (lambda message: None)
         self.episode_id = episode_id or scenario.name
         self._last_falh_frame: tuple | None = None  # (camera frame, its RGBDFrame)
+        self._last_submitted = None  # the camera frame last handed to the memory
 
     # ---- set-up -----------------------------------------------------------------------------
     def _check_events(self, apt) -> None:
@@ -255,9 +271,11 @@ class EpisodeRunner:
             stack.enter_context(thread)
             self.thread = thread
             self.localizer = CoarseLocalizer(thread, pipeline.image_encoder, text_encoder, cfg.localizer)
-            session.on_keyframe = lambda frame: thread.submit(self._falh_frame(frame))
+            session.on_keyframe = self._submit
             session.on_tick = self._on_tick
             exploration = self._explore()
+            if self.config.close_look_m > 0 and self.scenario.explore.mode != "none":
+                exploration["close_looks"] = self._close_looks(exploration)
             self._fire(self.scenario.events_at("after_exploration"), "after exploration")
             records = []
             for index, spec in enumerate(self.scenario.queries):
@@ -295,6 +313,75 @@ class EpisodeRunner:
         self.progress(f"{self.episode_id}: explored for {result['sim_time_s']:.0f} s, {result['memory_entries']} memory cells")
         self._event_text(f"exploration {exploration.status}: {exploration.reason}")
         return result
+
+    def _submit(self, frame) -> None:
+        self._last_submitted = frame
+        self.thread.submit(self._falh_frame(frame))
+
+    def _close_looks(self, exploration: dict) -> dict:
+        """Look again, from close by, at the places the memory saw only from afar (close_look_m):
+        the targets are recomputed after every look, since one look also sees its neighbours."""
+        cfg, session = self.config, self.session
+        t0 = session.sim_time
+        end = min(t0 + cfg.close_look_budget_s, t0 - exploration["sim_time_s"] + self.scenario.explore.time_limit_s)
+        tried: list[np.ndarray] = []
+        looks = failed = 0
+        while session.sim_time < end:
+            self.thread.flush()
+            pose = session.sense()
+            targets = [p for p in self._far_seen_places() if all(np.linalg.norm(p - q) > cfg.close_look_cluster_m for q in tried)]
+            if not targets:
+                break
+            xyz = min(targets, key=lambda p: math.hypot(p[0] - pose.x, p[1] - pose.y))
+            tried.append(xyz)
+            stand_off = max(cfg.close_look_m, self._view_distance(float(xyz[2])))
+            goal = self._view_around(session.nav.cost_grid(), xyz, pose, stand_off)
+            if goal is None or session.drive_to(goal, end)[0] != "reached":
+                failed += 1
+                continue
+            frame = session.wait_for_fresh_frame(end)
+            if frame is None:
+                break
+            if frame is not self._last_submitted:
+                self._submit(frame)
+            looks += 1
+        session.stop()
+        self.thread.flush()
+        result = {"looks": looks, "unreached": failed, "sim_time_s": round(session.sim_time - t0, 2),
+                  "left": len(self._far_seen_places())}
+        self.progress(f"{self.episode_id}: {looks} close looks in {result['sim_time_s']:.0f} s")
+        self._event_text(f"close looks: {looks} looks, {failed} places not reached")
+        return result
+
+    def _far_seen_places(self) -> list[np.ndarray]:
+        """One point per object-like place in the memory (best prior first; masks within
+        close_look_cluster_m of a better one join it) whose nearest view stood farther than
+        close_look_beyond_m from it."""
+        cfg = self.config
+        points, priors, ranges = [], [], []
+        for e in self.thread.snapshot().entries:
+            if not len(e.points):
+                continue
+            prior = np.linalg.norm(e.features.astype(np.float32), axis=1)
+            keep = np.isfinite(e.points).all(axis=1) & (prior >= cfg.close_look_min_prior)
+            pts = e.points[keep].astype(np.float64)
+            points.append(pts)
+            priors.append(prior[keep])
+            ranges.append(np.linalg.norm(pts - e.T_world_cam[:3, 3], axis=1))
+        if not points:
+            return []
+        points, priors, ranges = np.concatenate(points), np.concatenate(priors), np.concatenate(ranges)
+        seeds: list[np.ndarray] = []
+        nearest: list[float] = []
+        for i in np.argsort(-priors, kind="stable"):
+            d = np.linalg.norm(np.asarray(seeds) - points[i], axis=1) if seeds else np.zeros(0)
+            if len(d) and d.min() <= cfg.close_look_cluster_m:
+                k = int(np.argmin(d))
+                nearest[k] = min(nearest[k], float(ranges[i]))
+                continue
+            seeds.append(points[i])
+            nearest.append(float(ranges[i]))
+        return [p for p, r in zip(seeds, nearest) if r > cfg.close_look_beyond_m]
 
     def _fire(self, events: list[EventSpec], when: str) -> None:
         for e in events:

@@ -371,3 +371,45 @@ def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
     assert visit["status"].startswith("navigation unreachable") and len(drives) == 1
     with pytest.raises(ScenarioError, match="view_goal_retries"):
         RunnerConfig(view_goal_retries=-1)
+
+
+def test_close_looks_target_the_object_like_places_seen_only_from_afar():
+    """A place counts once (masks near a better one join it), by its nearest view; masks with a
+    low object prior (walls, furniture faces) are never a reason to drive."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    def entry(camera_xy, masks):  # masks: (point, object prior)
+        T = np.eye(4)
+        T[:2, 3] = camera_xy
+        feats = np.zeros((len(masks), 4), np.float16)
+        feats[:, 0] = [prior for _, prior in masks]
+        return SimpleNamespace(points=np.array([p for p, _ in masks], np.float32), features=feats, T_world_cam=T)
+
+    mug, book, wall = [3.0, 0.0, 0.8], [0.0, 3.0, 0.8], [3.0, 3.0, 1.0]
+    entries = [entry([0.0, 0.0], [(mug, 0.9), (book, 0.8), (wall, 0.3)]),  # all seen from ~3 m
+               entry([0.0, 2.0], [([0.1, 3.1, 0.8], 0.7)]),  # the book again, from 1.1 m
+               entry([6.0, 0.0], [([3.2, 0.1, 0.8], 0.6)])]  # the mug again, from 2.8 m
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig(close_look_m=1.2)
+    runner.thread = SimpleNamespace(snapshot=lambda: SimpleNamespace(entries=entries))
+    places = runner._far_seen_places()
+    assert len(places) == 1 and np.allclose(places[0], mug)  # the book has a near view; the wall is no object
+    runner.config = RunnerConfig(close_look_m=1.2, close_look_min_prior=0.2)
+    assert len(runner._far_seen_places()) == 2  # now the wall is one too
+    with pytest.raises(ScenarioError, match="close_look_m"):
+        RunnerConfig(close_look_m=2.0, close_look_beyond_m=1.8)
+
+
+def test_close_looks_after_exploration_store_near_views():
+    """With close looks on, the robot drives up to places its exploration saw from afar and the
+    memory gets their near views before the first query."""
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    spec = dict(TINY, events=[], explore=dict(TINY["explore"], time_limit_s=90.0),
+                queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
+    result = EpisodeRunner(parse_scenario(spec), RunnerConfig(close_look_m=1.2, close_look_budget_s=40.0)).run()
+    looks = result.exploration["close_looks"]
+    assert looks["looks"] >= 1, looks
+    assert looks["sim_time_s"] <= 40.0 + 1.0
