@@ -96,7 +96,9 @@ class RunnerConfig:
     # exploration's time limit and close_look_budget_s. 0 = off. Why: exploration looks at floor
     # patches from ~2 m; small objects seen only from there score low, and a look from ~1.2 m
     # names them (tuning flats, session 27: a mug at memory rank 43 scored 0.45 from 1.3 m, above
-    # every stored mask; docs/scenarios.md).
+    # every stored mask). Off: the object prior does not tell objects from clutter, so the tour
+    # goes to the nearest of ~50 places a flat, and the tuning suite stayed at 30/50
+    # (docs/scenarios.md, session 27).
     close_look_m: float = 0.0
     close_look_beyond_m: float = 1.8
     close_look_min_prior: float = 0.5
