@@ -96,8 +96,9 @@ class RunnerConfig:
     # exploration's time limit and close_look_budget_s. 0 = off. Why: exploration looks at floor
     # patches from ~2 m; small objects seen only from there score low, and a look from ~1.2 m
     # names them (tuning flats, session 27: a mug at memory rank 43 scored 0.45 from 1.3 m, above
-    # every stored mask). Off: the object prior does not tell objects from clutter, so the tour
-    # goes to the nearest of ~50 places a flat, and the tuning suite stayed at 30/50
+    # every stored mask). Off: the object prior does not tell objects from clutter (every stored
+    # mask scored 0.8 or more), so a flat holds ~100 such places (~50 at 0.8 m grouping), the tour
+    # goes to the nearest, and with 0.8 m and 250 s the tuning suite stayed at 30/50
     # (docs/scenarios.md, session 27).
     close_look_m: float = 0.0
     close_look_beyond_m: float = 1.8
