@@ -83,6 +83,12 @@ def _append_jsonl(path: Path, records: list[dict]) -> None:
         os.fsync(f.fileno())
 
 
+def _write_jsonl(path: Path, records: list[dict]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in records))
+    os.replace(tmp, path)
+
+
 def read_jsonl(path: Path) -> list[dict]:
     records = []
     if not path.exists():
@@ -128,22 +134,23 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
     complete = {e for e in done if sum(1 for r in done_records if r["episode"] == e) == expected.get(e, -1)}
     if len(complete) != len(done):  # an episode cut mid-way: drop its partial records and run it again
         done_records = [r for r in done_records if r["episode"] in complete]
-        tmp = jsonl.with_name(jsonl.name + ".tmp")
-        tmp.write_text("".join(json.dumps(r, sort_keys=True) + "\n" for r in done_records))
-        os.replace(tmp, jsonl)
+        _write_jsonl(jsonl, done_records)
+    # Per episode, what its exploration did (sim time, memory cells, frames): kept beside the
+    # query records, for the complete episodes only.
+    explorations = out_dir / "explorations.jsonl"
+    _write_jsonl(explorations, [e for e in read_jsonl(explorations) if e["episode"] in complete] if resume else [])
     todo = [f for f in files if _episode_id(f) not in complete]
     if rrd_dir is not None:
         rrd_dir.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
     records = list(done_records)
-    explorations = {}
     if complete:
         progress(f"resuming: {len(complete)} episodes already done, {len(todo)} to run")
     def collect(outcome) -> None:
         eid, recs, expl, wall = outcome
         _append_jsonl(jsonl, recs)  # on disk at once: kept even if a later episode fails
         records.extend(recs)
-        explorations[eid] = expl
+        _append_jsonl(explorations, [{"episode": eid, "wall_s": round(wall, 1), **expl}])
         progress(f"{eid}: {sum(r['success'] for r in recs):.0f}/{len(recs)} found ({wall:.0f} s)")
 
     rrd = str(rrd_dir) if rrd_dir else None

@@ -50,6 +50,9 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     for key in ("episodes", "queries", "success_rate", "spl", "mean_goal_error_m", "wall_s", "static", "relocated"):
         assert key in summary
     assert summary["relocated"]["queries"] == 1 and summary["static"]["queries"] == 0
+    (explored,) = read_jsonl(folder / "out" / "explorations.jsonl")  # one line per episode
+    assert explored["episode"] == "tiny" and explored["mode"] == "waypoints" and explored["wall_s"] > 0
+    assert 0 < explored["sim_time_s"] <= 40.0 + 1.0 and explored["memory_entries"] > 0
 
 
 def test_recording_has_the_episode_streams(tiny_run):
@@ -121,8 +124,10 @@ def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
     from scenarios.errors import ScenarioError
 
     folder, first = tiny_run
+    explored = read_jsonl(folder / "out" / "explorations.jsonl")
     again = evaluate([folder / "tiny.yaml"], folder / "out", resume=True)  # nothing left to run
     assert again.records == first.records
+    assert read_jsonl(folder / "out" / "explorations.jsonl") == explored  # kept for the finished episode
     jsonl = folder / "out" / "queries.jsonl"
     jsonl.write_text(jsonl.read_text() + '{"episode": "tiny", "query_in')
     with pytest.raises(ScenarioError, match="is not JSON"):
