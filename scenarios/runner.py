@@ -39,7 +39,7 @@ from scenarios.errors import ScenarioError
 from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb
 from scenarios.reference_images import render_reference
 from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
-from scenarios.spec import EventSpec, QuerySpec, Scenario
+from scenarios.spec import EventSpec, QuerySpec, Scenario, uncounted_categories
 
 
 CANDIDATE_CHECKS = ("view", "object")
@@ -225,10 +225,18 @@ class EpisodeRunner:
                     apt.layout.support(e.to_support)
                 except SimError as exc:
                     raise ScenarioError(f"{self.scenario.source}: events[{i}].to_support: {exc}") from None
+        present = {o.category: o.id for o in apt.registry}
+        present.update({e.category: "added by an event" for e in self.scenario.events if e.action == "add"})
         for i, q in enumerate(self.scenario.queries):
             if q.target.object is not None and q.target.object not in apt.registry:
                 raise ScenarioError(f"{self.scenario.source}: queries[{i}].target.object: no object {q.target.object!r} "
                                     f"in apartment seed {self.scenario.world.seed}")
+            missing = uncounted_categories(q, set(present))
+            if missing:
+                names = ", ".join(f"{c} ({present[c]})" for c in missing)
+                raise ScenarioError(f"{self.scenario.source}: queries[{i}].target.also: the text {q.text!r} also names "
+                                    f"{names} in apartment seed {self.scenario.world.seed}; list it in target.also "
+                                    f"or give a text that names only {q.target.category}")
 
     def run(self) -> EpisodeResult:
         s = self.scenario
@@ -417,7 +425,7 @@ class EpisodeRunner:
         reg = self.apt.registry
         if spec.target.object is not None:
             return [reg.get(spec.target.object)] if spec.target.object in reg else []
-        return reg.by_category(spec.target.category)
+        return [o for name in (spec.target.category, *spec.target.also) for o in reg.by_category(name)]
 
     def _truth(self, spec: QuerySpec, start_xy) -> QueryTruth:
         targets = self._targets(spec)

@@ -36,10 +36,15 @@ class ExploreSpec:
 
 @dataclass(frozen=True)
 class Target:
-    """What counts as found: any instance of a category (ObjectNav), or one object id."""
+    """What counts as found: any instance of a category (ObjectNav), or one object id.
+
+    `also` lists further categories that count, for a text that names several of them ("ball" when
+    the flat holds a tennis ball and a soccer ball): the runner refuses such a query without them.
+    """
 
     category: str | None = None
     object: str | None = None
+    also: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -198,6 +203,13 @@ def _check_semantics(s: Scenario, where: str) -> None:
             raise ScenarioError(f"{at}.text: empty query")
         if (q.target.category is None) == (q.target.object is None):
             raise ScenarioError(f"{at}.target: give exactly one of category or object")
+        if q.target.also and q.target.category is None:
+            raise ScenarioError(f"{at}.target.also: only a category target takes further categories")
+        try:
+            for name in q.target.also:
+                assets.category(name)
+        except SimError as exc:
+            raise ScenarioError(f"{at}.target.also: {exc}") from None
         try:
             if q.target.category is not None:
                 assets.category(q.target.category)
@@ -278,3 +290,22 @@ def _default_of(cls: type, f: dataclasses.Field) -> Any:
     if f.default_factory is not dataclasses.MISSING:
         return f.default_factory()
     return dataclasses.MISSING
+
+
+def categories_named(text: str) -> set[str]:
+    """The asset categories whose name or a synonym is exactly this text ("ball": tennis and soccer)."""
+    from robot_sim.world import assets
+
+    words = text.strip().lower()
+    return {c.name for c in assets.CATEGORIES if words == c.name or words in c.synonyms}
+
+
+def uncounted_categories(q: QuerySpec, present: set[str]) -> list[str]:
+    """Categories in the flat that the query's text names but its target does not count.
+
+    Scoring such a query against one of them would fail a robot that found what it was asked for.
+    """
+    if q.text is None or q.target.category is None:
+        return []
+    counted = {q.target.category, *q.target.also}
+    return sorted(c for c in categories_named(q.text) if c in present and c not in counted)

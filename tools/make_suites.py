@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 
 from robot_sim.world import ApartmentConfig, assets, build_apartment
+from scenarios.spec import categories_named
 
 SUITES = Path(__file__).resolve().parents[1] / "scenarios"
 # Seeds 300+: never used to train the image head (scenarios.encoder_data.TRAIN_SEEDS is 100-163).
@@ -49,6 +50,10 @@ def _queries(apt, rng: np.random.Generator) -> list[dict]:
             q["text"] = name
         elif kind == "synonym":
             q["text"] = cat.synonyms[int(rng.integers(len(cat.synonyms)))]
+            # A synonym shared by another category in the flat ("ball") counts either object as found.
+            also = sorted(categories_named(q["text"]) & set(by_category) - {name})
+            if also:
+                q["target"]["also"] = also
         elif kind == "description":
             q["text"] = cat.description
         elif kind == "colour":

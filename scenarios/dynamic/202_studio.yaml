@@ -41,6 +41,8 @@ queries:
 - kind: synonym
   target:
     category: tennis ball
+    also:
+    - soccer ball
   text: ball
 - kind: image
   target:

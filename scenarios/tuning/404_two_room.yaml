@@ -14,6 +14,8 @@ queries:
 - kind: synonym
   target:
     category: lemon
+    also:
+    - orange
   text: citrus
 - kind: colour
   target:

@@ -77,6 +77,18 @@ def test_missing_event_object_is_a_clear_error(tmp_path):
         evaluate([path], tmp_path / "out")
 
 
+def test_an_ambiguous_query_text_is_refused_before_exploring(tmp_path):
+    """Flat 202 holds a tennis ball and a soccer ball, so "ball" scored against one would fail a right answer."""
+    import yaml
+
+    bad = dict(TINY, world={"seed": 202, "template": "studio"}, events=[],
+               queries=[{"text": "ball", "kind": "synonym", "target": {"category": "tennis ball"}}])
+    path = tmp_path / "ball.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ScenarioError, match=r"queries\[0\].target.also: the text 'ball' also names soccer ball \(soccer_ball_01\)"):
+        evaluate([path], tmp_path / "out")
+
+
 def _two_short_episodes(tmp_path):
     import yaml
 

@@ -9,7 +9,7 @@ import pytest
 from scenarios.errors import ScenarioError
 from scenarios.metrics import (MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb,
                                summarise)
-from scenarios.spec import load_scenario, parse_scenario
+from scenarios.spec import categories_named, load_scenario, parse_scenario, uncounted_categories
 
 GOOD = {
     "name": "t",
@@ -46,6 +46,8 @@ def test_good_scenario_parses():
     (with_(["events", 0, "query"], 7), "events[0].query"),
     (with_(["events", 0, "action"], "teleport"), "events[0].action: 'teleport' is not one of"),
     (with_(["queries"], []), "at least one query"),
+    (with_(["queries", 0, "target"], {"category": "mug", "also": ["unicorn"]}), "queries[0].target.also: unknown object category"),
+    (with_(["queries", 0, "target"], {"object": "mug_01", "also": ["bowl"]}), "queries[0].target.also: only a category target"),
 ])
 def test_bad_scenarios_name_the_field(data, needle):
     with pytest.raises(ScenarioError) as err:
@@ -75,6 +77,17 @@ def test_built_in_suites_parse_and_use_flats_of_their_own():
     for a in BUILTIN_SUITES:
         for b in BUILTIN_SUITES:
             assert a == b or not seeds[a] & seeds[b], f"{a} and {b} share flats {seeds[a] & seeds[b]}"
+
+
+def test_a_text_naming_several_present_categories_must_count_them_all():
+    assert categories_named(" Ball ") == {"tennis ball", "soccer ball"} and categories_named("mug") == {"mug"}
+    ball = {"text": "ball", "target": {"category": "tennis ball"}}
+    s = parse_scenario(dict(GOOD, queries=[ball, dict(ball, target={"category": "tennis ball", "also": ["soccer ball"]}),
+                                           {"text": "a round ball", "target": {"category": "tennis ball"}}]))
+    assert uncounted_categories(s.queries[0], {"tennis ball", "soccer ball", "mug"}) == ["soccer ball"]
+    assert uncounted_categories(s.queries[0], {"tennis ball", "mug"}) == []  # no soccer ball in this flat
+    assert uncounted_categories(s.queries[1], {"tennis ball", "soccer ball"}) == []
+    assert uncounted_categories(s.queries[2], {"tennis ball", "soccer ball"}) == []  # a description, not a name
 
 
 def test_point_to_aabb():
