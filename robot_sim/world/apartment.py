@@ -22,7 +22,8 @@ from robot_sim.world import assets
 from robot_sim.world.assets import COLOURS, AssetCategory, Variant
 from robot_sim.world.bodies import create_box, create_boxes, create_compound, create_mesh_body, quat_from_euler
 from robot_sim.world.furniture import ROOM_OBJECT_KINDS
-from robot_sim.world.layout import TEMPLATES, WALL_HEIGHT, Layout, Rect, Room, Support, door_probe_points, generate_layout
+from robot_sim.world.layout import (TEMPLATES, WALL_HEIGHT, Layout, Rect, Room, Support, door_probe_points, generate_layout,
+                                    splits_free_floor)
 from robot_sim.world.registry import ObjectRecord, ObjectRegistry
 
 # Objects taller than this or lower than the floor margin block the robot base (mast ~1.3 m).
@@ -47,6 +48,12 @@ class ApartmentConfig:
     min_object_rooms: int = 3
     time_step: float = 1.0 / 240.0  # PyBullet's default; the robot rig steps at this rate too
     settle_s: float = 0.6  # long enough for dropped objects to come to rest (checked, not assumed)
+    # An object moved or added after the build must not cut any piece of free floor in two at the
+    # clearance the robot's navigation map needs: its 0.28 m radius plus scan noise and 5 cm cells.
+    # The build's own check uses the bare 0.25 m body; a relocated soccer ball that passed it left
+    # a 0.7 m corridor gap the map closed, stranding the robot (tuning/403).
+    relocation_clearance_m: float = 0.40
+    relocation_min_piece_m2: float = 0.25  # smaller pockets split off do not count
 
     def validate(self) -> None:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
@@ -55,6 +62,9 @@ class ApartmentConfig:
             raise SimError(f"unknown template {self.template!r}; valid: {sorted(TEMPLATES)}")
         if self.n_objects < 0:
             raise SimError(f"n_objects must be >= 0, got {self.n_objects}")
+        if not self.relocation_clearance_m > 0 or not self.relocation_min_piece_m2 >= 0:
+            raise SimError("relocation_clearance_m must be > 0 and relocation_min_piece_m2 >= 0, got "
+                           f"{self.relocation_clearance_m!r}, {self.relocation_min_piece_m2!r}")
 
 
 @dataclass(frozen=True)
@@ -242,11 +252,23 @@ class Apartment:
         return [pl.footprint for oid, pl in self._placed.items() if pl.support.id == support_id and oid != exclude]
 
     def _try_place(self, body: int, category: AssetCategory, support: Support, rng: np.random.Generator,
-                   exclude: str | None = None, tries: int = 40) -> Rect | None:
-        """Put `body` at a free spot of `support`, resting just above it; None if nothing fits."""
+                   exclude: str | None = None, tries: int = 40, keep_floor_whole: bool = False) -> Rect | None:
+        """Put `body` at a free spot of `support`, resting just above it; None if nothing fits.
+
+        keep_floor_whole (moves and additions after the build): also refuse a floor spot that cuts
+        the free floor at `relocation_clearance_m`.
+        """
         c = self.client
         keep_outs = [d.keep_out() for d in self.layout.doors]
         others = self._footprints_on(support.id, exclude)
+        wide_free_before = None
+        if keep_floor_whole and support.is_floor:
+            base = self.layout.raster.copy()
+            for oid, pl in self._placed.items():
+                if pl.support.is_floor and oid != exclude:
+                    base.mark(pl.footprint)
+            wide_free_before = base.free_for_robot(self.config.relocation_clearance_m)
+            min_piece = int(self.config.relocation_min_piece_m2 / base.res ** 2)
         for _ in range(tries):
             yaw = rng.uniform(-math.pi, math.pi)
             orn = self._orientation(body, yaw)
@@ -276,6 +298,11 @@ class Apartment:
                         trial.mark(pl.footprint)
                 if not trial.navigable(self._floor_targets()):
                     continue
+                if wide_free_before is not None:
+                    wide = base.copy()
+                    wide.mark(fp)
+                    if splits_free_floor(wide_free_before, wide.free_for_robot(self.config.relocation_clearance_m), min_piece):
+                        continue
             centre_offset = (lo + hi) / 2 - np.array(probe)
             pos = [cx - centre_offset[0], cy - centre_offset[1], support.z - (lo[2] - probe[2]) + 0.002]
             p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=c)
@@ -328,13 +355,13 @@ class Apartment:
         return out
 
     def _spawn(self, category: AssetCategory, variant: Variant, supports: list[Support], rng: np.random.Generator,
-               object_id: str | None = None) -> str | None:
+               object_id: str | None = None, keep_floor_whole: bool = False) -> str | None:
         body = self._create_body(variant, category.mass, quat_from_euler(*variant.mesh_euler))
         self._mesh_euler[body] = variant.mesh_euler
         order = rng.permutation(len(supports))
         for k in order:
             support = supports[int(k)]
-            fp = self._try_place(body, category, support, rng)
+            fp = self._try_place(body, category, support, rng, keep_floor_whole=keep_floor_whole)
             if fp is not None:
                 oid = object_id or self._new_id(category.name)
                 self._placed[oid] = _Placed(body, category, variant, support, fp)
@@ -424,7 +451,7 @@ class Apartment:
                 shuffled.sort(key=lambda s: s.room not in plausible)
             candidates = shuffled
         for support in candidates:
-            fp = self._try_place(pl.body, pl.category, support, rng, exclude=object_id)
+            fp = self._try_place(pl.body, pl.category, support, rng, exclude=object_id, keep_floor_whole=True)
             if fp is None:
                 continue
             self._placed[object_id] = _Placed(pl.body, pl.category, pl.variant, support, fp)
@@ -459,7 +486,7 @@ class Apartment:
         rng = np.random.default_rng([self.config.seed, 11, 0 if seed is None else seed])
         var = cat.variant(variant) if variant is not None else cat.variants[int(rng.integers(len(cat.variants)))]
         supports = [self.layout.support(support)] if support is not None else self._compatible_supports(cat, None)
-        oid = self._spawn(cat, var, supports, rng)
+        oid = self._spawn(cat, var, supports, rng, keep_floor_whole=True)
         if oid is None:
             raise SimError(f"support {support or 'any'!r} cannot host a new {cat.name}: no free spot")
         self._settle()

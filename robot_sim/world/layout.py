@@ -338,8 +338,13 @@ class NavRaster:
     def cell(self, x: float, y: float) -> tuple[int, int]:
         return int((y - self.y0) / self.res), int((x - self.x0) / self.res)
 
-    def free_for_robot(self) -> np.ndarray:
-        return ~ndimage.binary_dilation(self.blocked, structure=self._disk)
+    def free_for_robot(self, clearance_m: float = ROBOT_RADIUS) -> np.ndarray:
+        disk = self._disk
+        if clearance_m != ROBOT_RADIUS:
+            r = int(math.ceil(clearance_m / self.res))
+            yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+            disk = (xx ** 2 + yy ** 2) * self.res ** 2 <= clearance_m ** 2
+        return ~ndimage.binary_dilation(self.blocked, structure=disk)
 
     def navigable(self, targets: list[tuple[float, float]]) -> bool:
         """All targets in one component that holds nearly all of the robot's free floor."""
@@ -357,6 +362,23 @@ class NavRaster:
             return False
         main = ids.pop()
         return np.count_nonzero(labels == main) >= MIN_REACHABLE_FRACTION * np.count_nonzero(free)
+
+
+def splits_free_floor(free_before: np.ndarray, free_after: np.ndarray, min_piece_cells: int) -> bool:
+    """Whether a new obstacle cut some piece of free floor in two (pieces under min_piece_cells aside).
+
+    Relative to the floor before, so rooms that a wide clearance already separates at their doors
+    do not count against a placement.
+    """
+    before, _ = ndimage.label(free_before)
+    after, n = ndimage.label(free_after)
+    if n < 2:
+        return False
+    sizes = np.bincount(after.ravel(), minlength=n + 1)
+    owner = ndimage.labeled_comprehension(before, after, np.arange(1, n + 1), lambda v: v[0], int, 0)
+    big = sizes[1:] >= min_piece_cells
+    owners = owner[big]
+    return len(owners) != len(set(owners.tolist()))
 
 
 def _rotated_footprint(kind: FurnitureKind, x: float, y: float, yaw: float) -> Rect:

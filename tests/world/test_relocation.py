@@ -1,6 +1,7 @@
 """Relocation API: moved, removed and added objects keep the registry true and rest stably."""
 from __future__ import annotations
 
+import numpy as np
 import pybullet as p
 import pytest
 
@@ -70,3 +71,38 @@ def test_remove_and_add(apt):
     assert_objects_rest_without_overlap(apt)
     with pytest.raises(SimError, match="unknown object category"):
         apt.add_object("unicorn")
+
+
+def _big_pieces(free, min_cells=100) -> int:
+    from scipy import ndimage
+
+    labels, n = ndimage.label(free)
+    return int((np.bincount(labels.ravel())[1:] >= min_cells).sum()) if n else 0
+
+
+@pytest.mark.parametrize("clearance,cuts", [(0.25, True), (0.40, False)])
+def test_a_move_does_not_cut_the_floor_at_the_relocation_clearance(clearance, cuts):
+    """tuning/403's soccer ball once landed in the corridor, leaving a 0.7 m gap that the robot's map closed."""
+    with build_apartment(ApartmentConfig(seed=403, template="corridor", relocation_clearance_m=clearance)) as a:
+        for oid, seed in (("tennis_ball_02", 928), ("remote_control_01", 134), ("mug_01", 115)):
+            a.move_object(oid, seed=seed)  # the scenario's earlier moves, which the later one depends on
+        before = _big_pieces(a.free_space_grid(0.05, clearance=0.40).free)
+        move = a.move_object("soccer_ball_01", seed=507)
+        after = _big_pieces(a.free_space_grid(0.05, clearance=0.40).free)
+        assert move.to_support == "corridor/floor"
+        assert (after > before) == cuts, (before, after, move.to_position)
+
+
+def test_splits_free_floor_ignores_pockets_and_pieces_apart_before():
+    from robot_sim.world.layout import splits_free_floor
+
+    free = np.ones((20, 40), dtype=bool)
+    free[:, 19:21] = False  # two rooms, already apart
+    cut = free.copy()
+    cut[:, 8] = False  # the left room cut in two
+    pocket = free.copy()
+    pocket[2, :3] = False
+    pocket[:2, 2] = False  # a 2x2 pocket in a corner
+    assert splits_free_floor(free, cut, min_piece_cells=10)
+    assert not splits_free_floor(free, pocket, min_piece_cells=10)
+    assert not splits_free_floor(free, free, min_piece_cells=10)
