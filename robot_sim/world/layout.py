@@ -306,6 +306,12 @@ def _build_walls(rooms: list[Room], doors: list[Door]) -> list[WallBox]:
     return walls
 
 
+def _disk(radius: float, resolution: float) -> np.ndarray:
+    r = int(math.ceil(radius / resolution))
+    yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
+    return (xx ** 2 + yy ** 2) * resolution ** 2 <= radius ** 2
+
+
 class NavRaster:
     """5 cm raster of what blocks the robot base, for keeping layouts navigable."""
 
@@ -315,9 +321,7 @@ class NavRaster:
         self.nx = int(math.ceil(bounds.width / resolution))
         self.ny = int(math.ceil(bounds.height / resolution))
         self.blocked = np.zeros((self.ny, self.nx), dtype=bool)
-        r = int(math.ceil(ROBOT_RADIUS / resolution))
-        yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-        self._disk = (xx ** 2 + yy ** 2) * resolution ** 2 <= ROBOT_RADIUS ** 2
+        self._disk = _disk(ROBOT_RADIUS, resolution)
 
     def _slices(self, rect: Rect) -> tuple[slice, slice]:
         ix0 = max(0, int(math.floor((rect.xmin - self.x0) / self.res)))
@@ -339,11 +343,7 @@ class NavRaster:
         return int((y - self.y0) / self.res), int((x - self.x0) / self.res)
 
     def free_for_robot(self, clearance_m: float = ROBOT_RADIUS) -> np.ndarray:
-        disk = self._disk
-        if clearance_m != ROBOT_RADIUS:
-            r = int(math.ceil(clearance_m / self.res))
-            yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
-            disk = (xx ** 2 + yy ** 2) * self.res ** 2 <= clearance_m ** 2
+        disk = self._disk if clearance_m == ROBOT_RADIUS else _disk(clearance_m, self.res)
         return ~ndimage.binary_dilation(self.blocked, structure=disk)
 
     def navigable(self, targets: list[tuple[float, float]]) -> bool:
