@@ -306,7 +306,7 @@ def _build_walls(rooms: list[Room], doors: list[Door]) -> list[WallBox]:
     return walls
 
 
-def _disk(radius: float, resolution: float) -> np.ndarray:
+def _disk_structure(radius: float, resolution: float) -> np.ndarray:
     r = int(math.ceil(radius / resolution))
     yy, xx = np.mgrid[-r:r + 1, -r:r + 1]
     return (xx ** 2 + yy ** 2) * resolution ** 2 <= radius ** 2
@@ -321,7 +321,7 @@ class NavRaster:
         self.nx = int(math.ceil(bounds.width / resolution))
         self.ny = int(math.ceil(bounds.height / resolution))
         self.blocked = np.zeros((self.ny, self.nx), dtype=bool)
-        self._disk = _disk(ROBOT_RADIUS, resolution)
+        self._disk = _disk_structure(ROBOT_RADIUS, resolution)
 
     def _slices(self, rect: Rect) -> tuple[slice, slice]:
         ix0 = max(0, int(math.floor((rect.xmin - self.x0) / self.res)))
@@ -343,7 +343,7 @@ class NavRaster:
         return int((y - self.y0) / self.res), int((x - self.x0) / self.res)
 
     def free_for_robot(self, clearance_m: float = ROBOT_RADIUS) -> np.ndarray:
-        disk = self._disk if clearance_m == ROBOT_RADIUS else _disk(clearance_m, self.res)
+        disk = self._disk if clearance_m == ROBOT_RADIUS else _disk_structure(clearance_m, self.res)
         return ~ndimage.binary_dilation(self.blocked, structure=disk)
 
     def navigable(self, targets: list[tuple[float, float]]) -> bool:
