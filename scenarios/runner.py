@@ -550,7 +550,8 @@ class EpisodeRunner:
         if not truth.target_aabbs:
             reason = "target no longer exists (removed)"
         record = {"episode": self.episode_id, "query_index": index, "query": label, "kind": spec.kind,
-                  "target": spec.target.object or spec.target.category, "relocated": truth.relocated,
+                  "target": spec.target.object or spec.target.category,
+                  **({"also": list(spec.target.also)} if spec.target.also else {}), "relocated": truth.relocated,
                   **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
                   "reason": reason, "start_xy": [round(v, 3) for v in start_true],
                   # Scoring side: the memory's own rank for the target when the query began (None:

@@ -17,7 +17,8 @@ TINY = {
     "world": {"seed": 4, "template": "studio", "n_objects": 25},
     "explore": {"mode": "waypoints", "waypoints": [[-1.0, 0.5], [-2.0, -1.0]], "time_limit_s": 40.0},
     "falh_preset": "test-doubles",
-    "queries": [{"text": "bowl", "target": {"category": "bowl"}, "time_limit_s": 25.0}],
+    # `also` so that the record shows every category that counts ("bowl" names no mug).
+    "queries": [{"text": "bowl", "target": {"category": "bowl", "also": ["mug"]}, "time_limit_s": 25.0}],
     "events": [{"action": "move", "at": "after_exploration", "object": "bowl_01"}],
 }
 
@@ -39,6 +40,7 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     assert len(result.records) == 1
     rec = result.records[0]
     assert rec["relocated"] is True  # the bowl moved after exploration
+    assert rec["target"] == "bowl" and rec["also"] == ["mug"]  # every category that counted
     for key in ("success", "spl", "goal_error_m", "candidates_visited", "time_s", "path_length_m", "memory_mb", "reason"):
         assert key in rec
     assert rec["time_s"] <= 25.0 + 1.0 and rec["memory_mb"] > 0
