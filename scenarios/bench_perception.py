@@ -131,8 +131,13 @@ def _hits(masks: np.ndarray, order: np.ndarray, answers: list[np.ndarray], k: in
 
 
 RETRIEVAL_KEYS = ("top1", "top3", "paraphrase_top1", "image_top1", "novel_mesh_top1", "paraphrase_far_top1",
+                  "apartment_top1", "apartment_paraphrase_top1",
                   "top1_strict", "top3_strict", "paraphrase_top1_strict", "image_top1_strict", "novel_mesh_top1_strict",
-                  "paraphrase_far_top1_strict")
+                  "paraphrase_far_top1_strict", "apartment_top1_strict", "apartment_paraphrase_top1_strict")
+# Apartment-level queries: "a {category}" and the category's first paraphrase, asked once per
+# apartment for every category that some frame shows at >= min_target_px.
+APARTMENT_QUERIES = (("apartment_top1", lambda cat: f"{_article(cat)} {cat}"),
+                     ("apartment_paraphrase_top1", lambda cat: PARAPHRASES[cat][0]))
 
 _STOP_WORDS = frozenset("a an the for of to with in on you your my and or is it something that from by at its one some".split())
 
@@ -186,8 +191,12 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
         for strict, name in ((False, key), (True, f"{key}_strict")):
             hits[name].append(_hits(masks, order, answers, k, strict))
 
+    categories = sorted(PARAPHRASES)
+    apartment_texts = {key: text_encoder.encode_texts([text(cat) for cat in categories]) for key, text in APARTMENT_QUERIES}
     pipeline_s, n_frames, n_masks = 0.0, 0, 0
     for g, frames in enumerate(groups):
+        best: dict[tuple[str, str], tuple[float, bool, bool]] = {}  # (key, category) -> apartment's best mask so far
+        asked: set[str] = set()
         for f_idx, fr in enumerate(frames):
             frame = fr.view.frame(float(f_idx))
             t = time.perf_counter()
@@ -233,6 +242,14 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
                     iq = encode_query(Query(image=ref), pipeline.image_encoder, text_encoder).vector
                     same_look = [gt[b] for b, (c, k, v) in fr.objects.items() if c == cat and v == variant]
                     record("image_top1", result.masks, result.features @ iq if has_masks else None, same_look)
+            asked.update(cat for body, (cat, _, _) in fr.objects.items() if fr.areas[body] >= cfg.min_target_px)
+            if has_masks:
+                _apartment_best(best, result.masks, result.features, apartment_texts, categories, fr.objects, gt)
+        for key, _ in APARTMENT_QUERIES:
+            for cat in sorted(asked):
+                _, hit, hit_strict = best.get((key, cat), (0.0, False, False))
+                hits[key].append(hit)
+                hits[f"{key}_strict"].append(hit_strict)
         log(f"apartment {g + 1}/{len(groups)} done")
     out = {name: round(float(np.mean(v)), 4) if v else float("nan") for name, v in hits.items()}
     out["ap50"] = round(average_precision(scored, n_gt), 4)
@@ -244,6 +261,22 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
                 "render_s": round(render_s, 1), "targets": TARGETS,
                 "passed": {k: bool(out[k] >= v) for k, v in TARGETS.items() if out.get(k) == out.get(k)}})
     return out
+
+
+def _apartment_best(best: dict, masks: np.ndarray, features: np.ndarray, texts: dict[str, np.ndarray],
+                    categories: list[str], objects: dict, gt: dict) -> None:
+    """Fold one frame into the apartment's best mask per query: a memory ranks the masks of all
+    its views together, so a look-alike in another frame can outrank the target's best mask,
+    which per-frame top-1 never sees."""
+    for key, text_matrix in texts.items():
+        scores = features @ text_matrix.T  # (masks, categories)
+        for c, cat in enumerate(categories):
+            i = int(np.argmax(scores[:, c]))
+            if (key, cat) in best and best[(key, cat)][0] >= scores[i, c]:
+                continue
+            answers = [gt[b] for b, (k, _, _) in objects.items() if k == cat]
+            best[(key, cat)] = (float(scores[i, c]), any(_covers(masks[i], a, False) for a in answers),
+                                any(_covers(masks[i], a, True) for a in answers))
 
 
 def _reference_crop(frames: list[BenchFrame], f_idx: int, body: int) -> np.ndarray | None:

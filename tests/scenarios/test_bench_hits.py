@@ -66,3 +66,19 @@ def test_seed_lists_parse_as_written():
     for bad in ("3-1", "a-b", "1,,2"):
         with pytest.raises(argparse.ArgumentTypeError):
             seed_ranges(bad)
+
+
+def test_apartment_queries_rank_the_masks_of_every_frame_together():
+    """Frame 1 shows the mug, whose mask scores 0.5; frame 2 shows only a can at 0.6. Each
+    frame's own top-1 for "a mug" is right or absent, but the apartment's best mask is the can."""
+    from scenarios.bench_perception import _apartment_best
+
+    mug, can = _mask(5, 9, 5, 9), _mask(2, 8, 10, 16)
+    texts = {"apartment_top1": np.array([[1.0, 0.0]], np.float32)}  # "a mug" along feature axis 0
+    best: dict = {}
+    _apartment_best(best, mug[None], np.array([[0.5, 0.866]], np.float32), texts, ["mug"], {7: ("mug", "white", "a")}, {7: mug})
+    assert best[("apartment_top1", "mug")][1:] == (True, True)
+    _apartment_best(best, can[None], np.array([[0.6, 0.8]], np.float32), texts, ["mug"], {8: ("can", "red", "a")}, {8: can})
+    assert best[("apartment_top1", "mug")] == (np.float32(0.6), False, False)
+    _apartment_best(best, mug[None], np.array([[0.55, 0.835]], np.float32), texts, ["mug"], {7: ("mug", "white", "a")}, {7: mug})
+    assert best[("apartment_top1", "mug")][1] is False  # a lower-scoring view of the mug changes nothing
