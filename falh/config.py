@@ -19,6 +19,9 @@ def _check(condition: bool, name: str, message: str) -> None:
         raise FalhError(f"{name}: {message}")
 
 
+DETAIL_CROPS = ("off", "detail", "average")
+
+
 @dataclass(frozen=True)
 class PerceptionConfig:
     # Backend names (see falh.perception registries). The defaults are the offline embedded
@@ -87,6 +90,10 @@ class PerceptionConfig:
     # D435i model 4-11 0.789 / 0.844 -> 0.777 / 0.852, 12-19 0.770 / 0.808 -> 0.757 / 0.808.
     crop_context: float = 0.1
     crop_context_below_px: int = 60
+    # Where the frame carries a colour image at a multiple of its size (RGBDFrame.rgb_detail),
+    # "detail" encodes each mask's crop cut from it and "average" the mean of that and the plain
+    # crop's unit features; "off" never looks at it. The masks are still found at the plain size.
+    detail_crops: str = "off"
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -108,6 +115,7 @@ class PerceptionConfig:
         _check(self.mask_rim_px >= 0, "perception.mask_rim_px", "must be >= 0")
         _check(0.0 <= self.crop_context <= 1.0, "perception.crop_context", "must be in [0, 1]")
         _check(self.crop_context_below_px >= 0, "perception.crop_context_below_px", "must be >= 0")
+        _check(self.detail_crops in DETAIL_CROPS, "perception.detail_crops", f"must be one of {', '.join(DETAIL_CROPS)}")
         _check(math.isfinite(self.depth_noise_k) and self.depth_noise_k >= 0, "perception.depth_noise_k",
                "must be a finite number >= 0 (sigma = k z^2 in metres)")
 
@@ -330,6 +338,10 @@ PRESETS: dict[str, FalhConfig] = {
     # The paper's top-K cells however often their object was looked at (no
     # localizer.max_looks_per_object).
     "every-look": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=0)),
+    # Crops cut from a colour image at twice the masks' size where the frame carries one, their
+    # features averaged with the plain crops' (perception.detail_crops; the runner then asks the
+    # camera for the detail image).
+    "detail": FalhConfig(perception=PerceptionConfig(detail_crops="average")),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

@@ -20,13 +20,19 @@ def _read_only(arr: np.ndarray) -> np.ndarray:
 @dataclass(frozen=True)
 class RGBDFrame:
     """rgb (H,W,3) uint8; depth (H,W) float32 metres along the optical axis, NaN = invalid;
-    K (3,3) pinhole intrinsics; T_world_cam (4,4) optical frame; stamp in seconds."""
+    K (3,3) pinhole intrinsics; T_world_cam (4,4) optical frame; stamp in seconds.
+
+    rgb_detail, optional: the same view's colour at an integer multiple s >= 2 of rgb's size
+    (sH, sW, 3), pixel block [s u, s u + s) x [s v, s v + s) covering rgb's pixel (u, v). A colour
+    sensor often has more pixels than the depth it is aligned to; masks are found at rgb's size
+    and their crops may be cut from this image (PerceptionConfig.detail_crops)."""
 
     rgb: np.ndarray
     depth: np.ndarray
     K: np.ndarray
     T_world_cam: np.ndarray
     stamp: float
+    rgb_detail: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         rgb = np.asarray(self.rgb)
@@ -52,6 +58,14 @@ class RGBDFrame:
         stamp = float(self.stamp)
         if not np.isfinite(stamp):
             raise FalhError(f"RGBDFrame.stamp must be finite, got {self.stamp}")
+        if self.rgb_detail is not None:
+            detail = np.asarray(self.rgb_detail)
+            scale = detail.shape[0] // height if detail.ndim == 3 else 0
+            if (detail.ndim != 3 or detail.dtype != np.uint8 or scale < 2
+                    or detail.shape != (scale * height, scale * width, 3)):
+                raise FalhError(f"RGBDFrame.rgb_detail: expected (s*{height}, s*{width}, 3) uint8 with an "
+                                f"integer s >= 2, got {detail.shape} {detail.dtype}")
+            object.__setattr__(self, "rgb_detail", _read_only(detail))
         object.__setattr__(self, "rgb", _read_only(rgb))
         object.__setattr__(self, "depth", _read_only(depth))
         object.__setattr__(self, "K", _read_only(K))
@@ -61,3 +75,8 @@ class RGBDFrame:
     @property
     def shape(self) -> tuple[int, int]:
         return self.rgb.shape[0], self.rgb.shape[1]
+
+    @property
+    def detail_scale(self) -> int:
+        """rgb_detail's size over rgb's (1 without a detail image)."""
+        return 1 if self.rgb_detail is None else self.rgb_detail.shape[0] // self.rgb.shape[0]

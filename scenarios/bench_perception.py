@@ -51,6 +51,12 @@ class BenchConfig:
     # Pass the renders through the robot's D435i sensor model (robot_sim.robot.camera: depth noise
     # ~1 % z^2, edge and stereo holes, RGB noise), seeded per apartment: what the closed loop sees.
     sensor_noise: bool = False
+    # The colour detail image's scale, rendered only when perception.detail_crops asks for one.
+    detail_scale: int = 2
+
+    @property
+    def rendered_detail_scale(self) -> int:
+        return self.detail_scale if self.perception.detail_crops != "off" else 1
 
 
 @dataclass
@@ -84,10 +90,12 @@ def render_bench_frames(cfg: BenchConfig) -> list[list[BenchFrame]]:
             records = {o.body_id: (o.category, o.colour, o.variant) for o in apt.registry}
             frames = []
             sensor = D435iCamera(apt.client, D435iConfig(), np.random.default_rng([seed, 37])) if cfg.sensor_noise else None
-            for view in views_of(apt, rng, cfg.views_per_apartment, cfg.targeted_fraction, view_cfg, random_pitch=False):
+            for view in views_of(apt, rng, cfg.views_per_apartment, cfg.targeted_fraction, view_cfg, random_pitch=False,
+                                 detail_scale=cfg.rendered_detail_scale):
                 if sensor is not None:
                     rgb, depth = sensor.apply_sensor_model(view.rgb, view.depth)
-                    view = replace(view, rgb=rgb, depth=depth)
+                    detail = None if view.rgb_detail is None else sensor.apply_detail_noise(view.rgb_detail)
+                    view = replace(view, rgb=rgb, depth=depth, rgb_detail=detail)
                 inst = instance_boxes(view.body_ids)
                 objects = {b: records[b] for b, (n, _) in inst.items() if b in records and n >= cfg.min_gt_px}
                 frames.append(BenchFrame(view, objects, {b: inst[b][0] for b in objects}, {b: inst[b][1] for b in objects}))

@@ -143,14 +143,14 @@ def _background_box(view: SimView, structure: np.ndarray, rng: np.random.Generat
 
 
 def views_of(apt: Apartment, rng: np.random.Generator, n_views: int, targeted_fraction: float, view_cfg: ViewConfig,
-             random_pitch: bool = True):
+             random_pitch: bool = True, detail_scale: int = 1):
     grid = apt.free_space_grid(0.05, clearance=0.35)
     targets = [np.array(o.position) for o in apt.registry]
     for i in range(n_views):
         targeted = rng.random() < targeted_fraction
         x, y, yaw = sample_pose(apt, rng, grid, targets if targeted else None)
         pitch = float(rng.uniform(5.0, 35.0)) if (targeted and random_pitch) else None
-        yield render_view(apt.client, camera_pose(x, y, yaw, view_cfg, pitch), view_cfg, Lighting.random(rng))
+        yield render_view(apt.client, camera_pose(x, y, yaw, view_cfg, pitch), view_cfg, Lighting.random(rng), detail_scale)
 
 
 def _p(shape: str, size: tuple, z: float, colour: str, x: float = 0.0, y: float = 0.0, euler=(0.0, 0.0, 0.0)) -> Part:

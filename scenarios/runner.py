@@ -59,6 +59,9 @@ class RunnerConfig:
     # for the keyframes submitted before it). `falh-sim demo`: 620 -> 537 s wall, same results.
     perception_process: bool = True
     keyframes: KeyframePolicy = field(default_factory=KeyframePolicy)
+    # The camera's colour detail image (D435iConfig.detail_scale) when the FALH preset's
+    # perception.detail_crops asks for one and the robot preset has none.
+    detail_scale: int = 2
     explorer: str = "camera"  # LiDAR frontiers, then free patches the camera has not seen
     look_around_deg: tuple[float, ...] = (0.0, -35.0, 35.0)  # the local sweep at each candidate
     # A candidate whose object point lies farther than look_within_m from the camera that stored
@@ -244,7 +247,7 @@ class EpisodeRunner:
         apt_cfg = ApartmentConfig(seed=s.world.seed, template=s.world.template, n_objects=s.world.n_objects)
         with build_apartment(apt_cfg) as apt:
             self._check_events(apt)
-            rig = Rig(apt, rig_preset(s.robot_preset, seed=s.world.seed))
+            rig = Rig(apt, self._rig_config())
             log = _Logger(self.rrd, self.episode_id)
             try:
                 return self._run(apt, rig, log, wall0)
@@ -252,6 +255,16 @@ class EpisodeRunner:
                 rig.set_velocity(0.0, 0.0)
                 rig.close()
                 log.close()
+
+    def _rig_config(self):
+        """The scenario's robot, with a colour detail image when FALH's perception asks for one."""
+        s = self.scenario
+        rig_cfg = rig_preset(s.robot_preset, seed=s.world.seed)
+        self._detail = falh_preset(s.falh_preset).perception.detail_crops != "off" and rig_cfg.camera_enabled
+        if self._detail and rig_cfg.camera.detail_scale == 1:
+            rig_cfg = dataclasses.replace(rig_cfg, camera=dataclasses.replace(rig_cfg.camera,
+                                                                              detail_scale=self.config.detail_scale))
+        return rig_cfg
 
     def _run(self, apt, rig, log: _Logger, wall0: float) -> EpisodeResult:
         cfg = falh_preset(self.scenario.falh_preset)
@@ -792,7 +805,8 @@ class EpisodeRunner:
         perception pipeline the same object, and it segments and encodes that frame once."""
         last = self._last_falh_frame
         if last is None or last[0] is not frame:
-            last = self._last_falh_frame = (frame, _rgbd(frame))
+            detail = self.session.rig.detail_image(frame) if self._detail else None
+            last = self._last_falh_frame = (frame, _rgbd(frame, detail))
         return last[1]
 
     def _reachable_view(self, cand, robot: Pose2D, visit: dict) -> Pose2D | None:
@@ -1011,6 +1025,7 @@ def _better(a, b) -> bool:
     return math.isfinite(a.score) and (not math.isfinite(b.score) or a.score > b.score)
 
 
-def _rgbd(frame) -> RGBDFrame:
+def _rgbd(frame, rgb_detail: np.ndarray | None = None) -> RGBDFrame:
     """robot_sim camera frame -> FALH frame, with the ESTIMATED camera pose (never the true one)."""
-    return RGBDFrame(rgb=frame.rgb, depth=frame.depth, K=frame.K, T_world_cam=frame.T_world_cam_est, stamp=frame.stamp)
+    return RGBDFrame(rgb=frame.rgb, depth=frame.depth, K=frame.K, T_world_cam=frame.T_world_cam_est, stamp=frame.stamp,
+                     rgb_detail=rgb_detail)

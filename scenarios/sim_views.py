@@ -69,9 +69,10 @@ class SimView:
     body_ids: np.ndarray  # (H, W) int32 PyBullet body id per pixel, NO_BODY where none (ground truth)
     K: np.ndarray
     T_world_cam: np.ndarray
+    rgb_detail: np.ndarray | None = None  # the same view's colour at an integer multiple of its size
 
     def frame(self, stamp: float = 0.0) -> RGBDFrame:
-        return RGBDFrame(self.rgb, self.depth, self.K, self.T_world_cam, stamp)
+        return RGBDFrame(self.rgb, self.depth, self.K, self.T_world_cam, stamp, self.rgb_detail)
 
 
 def camera_pose(x: float, y: float, yaw: float, config: ViewConfig, pitch_down_deg: float | None = None) -> np.ndarray:
@@ -86,25 +87,36 @@ def camera_pose(x: float, y: float, yaw: float, config: ViewConfig, pitch_down_d
     return T
 
 
-def render_view(client: int, T_world_cam: np.ndarray, config: ViewConfig, lighting: Lighting = Lighting()) -> SimView:
+def render_view(client: int, T_world_cam: np.ndarray, config: ViewConfig, lighting: Lighting = Lighting(),
+                detail_scale: int = 1) -> SimView:
+    """detail_scale > 1 also renders the colour at that multiple of the size (SimView.rgb_detail)."""
     eye = T_world_cam[:3, 3]
     forward, down = T_world_cam[:3, 2], T_world_cam[:3, 1]
     view = p.computeViewMatrix(eye.tolist(), (eye + forward).tolist(), (-down).tolist(), physicsClientId=client)
     proj = p.computeProjectionMatrixFOV(config.vertical_fov_deg, config.width / config.height, config.near_m, config.far_m,
                                         physicsClientId=client)
-    _, _, rgba, zbuf, seg = p.getCameraImage(
-        config.width, config.height, view, proj, renderer=p.ER_TINY_RENDERER,
-        flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX, lightDirection=list(lighting.direction),
-        lightColor=list(lighting.colour), lightAmbientCoeff=lighting.ambient, lightDiffuseCoeff=lighting.diffuse,
-        lightSpecularCoeff=lighting.specular, shadow=int(lighting.shadow), physicsClientId=client)
+
+    def colour_render(width: int, height: int, flags: int):
+        return p.getCameraImage(
+            width, height, view, proj, renderer=p.ER_TINY_RENDERER, flags=flags,
+            lightDirection=list(lighting.direction), lightColor=list(lighting.colour), lightAmbientCoeff=lighting.ambient,
+            lightDiffuseCoeff=lighting.diffuse, lightSpecularCoeff=lighting.specular, shadow=int(lighting.shadow),
+            physicsClientId=client)
+
+    _, _, rgba, zbuf, seg = colour_render(config.width, config.height, p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX)
     rgb = np.ascontiguousarray(np.asarray(rgba, np.uint8).reshape(config.height, config.width, 4)[..., :3])
+    detail = None
+    if detail_scale > 1:
+        width, height = detail_scale * config.width, detail_scale * config.height
+        detail_rgba = colour_render(width, height, p.ER_NO_SEGMENTATION_MASK)[2]
+        detail = np.ascontiguousarray(np.asarray(detail_rgba, np.uint8).reshape(height, width, 4)[..., :3])
     z = np.asarray(zbuf, np.float64).reshape(config.height, config.width)
     far, near = config.far_m, config.near_m
     depth = far * near / (far - (far - near) * z)
     depth[z >= 1.0 - 1e-7] = np.nan
     seg = np.asarray(seg, np.int64).reshape(config.height, config.width)
     body = np.where(seg >= 0, seg & 0xFFFFFF, NO_BODY).astype(np.int32)
-    return SimView(rgb, depth.astype(np.float32), body, config.intrinsics(), T_world_cam)
+    return SimView(rgb, depth.astype(np.float32), body, config.intrinsics(), T_world_cam, detail)
 
 
 def furniture_bodies(apt: Apartment) -> dict[int, str]:

@@ -17,16 +17,27 @@ def mask_bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
     return int(cols[0]), int(rows[0]), int(cols[-1]) + 1, int(rows[-1]) + 1
 
 
-def tight_crop(rgb: np.ndarray, mask: np.ndarray, context: float = 0.0, context_below_px: int = 0) -> np.ndarray:
-    """The mask's box; a mask whose long side is under context_below_px gets context x that side
-    of surroundings on every side (clipped to the image): a 20 px object upscaled alone to the
-    encoder's input is a blur, and its support tells what it is."""
+def crop_box(mask: np.ndarray, context: float = 0.0, context_below_px: int = 0) -> tuple[int, int, int, int]:
+    """[x0, y0, x1, y1) of the mask's crop: its box; a mask whose long side is under
+    context_below_px gets context x that side of surroundings on every side (clipped to the
+    image): a 20 px object upscaled alone to the encoder's input is a blur, and its support tells
+    what it is."""
     x0, y0, x1, y1 = mask_bbox(mask)
     side = max(x1 - x0, y1 - y0)
     if context > 0 and side < context_below_px:
         pad = int(round(context * side))
         height, width = mask.shape
         x0, y0, x1, y1 = max(0, x0 - pad), max(0, y0 - pad), min(width, x1 + pad), min(height, y1 + pad)
+    return x0, y0, x1, y1
+
+
+def tight_crop(rgb: np.ndarray, mask: np.ndarray, context: float = 0.0, context_below_px: int = 0,
+               scale: int = 1) -> np.ndarray:
+    """The mask's crop_box cut from rgb, which may be the same view at `scale` times the mask's
+    size (a detail image: the same box, more pixels)."""
+    x0, y0, x1, y1 = (scale * v for v in crop_box(mask, context, context_below_px))
+    if rgb.shape[:2] != (scale * mask.shape[0], scale * mask.shape[1]):
+        raise FalhError(f"crop source {rgb.shape[:2]} is not {scale} x the mask's {mask.shape}")
     return np.ascontiguousarray(rgb[y0:y1, x0:x1])
 
 

@@ -84,16 +84,29 @@ class PerceptionPipeline:
     def feature_dim(self) -> int:
         return self.image_encoder.dim
 
-    def crops(self, frame: RGBDFrame, masks: np.ndarray) -> list[np.ndarray]:
-        """What the encoder sees of each mask (the head's training cuts its mask pass this way too)."""
+    def crops(self, frame: RGBDFrame, masks: np.ndarray, detail: bool = False) -> list[np.ndarray]:
+        """What the encoder sees of each mask (the head's training cuts its mask pass this way too);
+        detail cuts the same boxes from the frame's detail image."""
         cfg = self.config
         context = cfg.crop_context if cfg.depth_noise_k == 0 else 0.0
-        return [tight_crop(frame.rgb, m, context, cfg.crop_context_below_px) for m in masks]
+        rgb, scale = (frame.rgb_detail, frame.detail_scale) if detail else (frame.rgb, 1)
+        return [tight_crop(rgb, m, context, cfg.crop_context_below_px, scale) for m in masks]
+
+    def _encode_crops(self, crops: list[np.ndarray]) -> np.ndarray:
+        features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
+        return check_features(features, len(crops), self.feature_dim, "image encoder")
 
     def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
-        crops = self.crops(frame, masks)
-        features = self.image_encoder.encode_images(crops) if crops else np.zeros((0, self.feature_dim), np.float32)
-        features = check_features(features, len(crops), self.feature_dim, "image encoder")
+        mode = self.config.detail_crops if frame.rgb_detail is not None else "off"
+        if mode == "detail":
+            features = self._encode_crops(self.crops(frame, masks, detail=True))
+        else:
+            features = self._encode_crops(self.crops(frame, masks))
+        if mode == "average" and len(masks):
+            # The encoders' features are unit vectors: their mean, renormalised, is the direction
+            # both crops agree on.
+            mean = features + self._encode_crops(self.crops(frame, masks, detail=True))
+            features = (mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)).astype(np.float32)
         priors = self.object_priors(frame, masks)
         return features if priors is None else (features * priors[:, None]).astype(np.float32)
 

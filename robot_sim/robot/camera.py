@@ -44,6 +44,10 @@ class D435iConfig:
     rgb_noise_std: float = 2.0          # sensor noise, 8-bit counts
     renderer: str = "tiny"
     segmentation: bool = False          # ground truth for evaluation/oracles only
+    # A second colour image of the same view at detail_scale x width x height (the D435i's colour
+    # imager has more pixels than its depth; the depth stays aligned to the plain image). 1 = none.
+    # Rendered on demand (Rig.detail_image): TinyRenderer takes ~4x the plain render's time at 2x.
+    detail_scale: int = 1
 
     def __post_init__(self):
         if self.width < 8 or self.height < 8:
@@ -54,6 +58,8 @@ class D435iConfig:
             raise SimError("D435iConfig needs 0 < near_clip < min_range < max_range <= far_clip")
         if not self.rate_hz > 0:
             raise SimError(f"D435iConfig.rate_hz must be > 0, got {self.rate_hz}")
+        if not isinstance(self.detail_scale, int) or not 1 <= self.detail_scale <= 4:
+            raise SimError(f"D435iConfig.detail_scale must be an integer in 1..4, got {self.detail_scale!r}")
         if self.renderer not in RENDERERS:
             raise SimError(f"unknown renderer {self.renderer!r}; valid: {sorted(RENDERERS)}")
 
@@ -113,6 +119,30 @@ class D435iCamera:
         self._rgb_noise_bank = np.round(
             rng.standard_normal((RGB_NOISE_BANK, cfg.height, cfg.width, 3)) * cfg.rgb_noise_std).astype(np.int16) \
             if cfg.rgb_noise_std > 0 else np.zeros((0,), dtype=np.int16)
+        # The detail image's noise has a stream of its own, spawned without drawing from rng, so
+        # turning the detail image on leaves every plain frame as it was.
+        self._detail_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+        self._detail_noise_bank = None
+
+    def render_detail(self, T_world_cam: np.ndarray) -> np.ndarray:
+        """The view's colour at detail_scale x the plain size, with the sensor's colour noise."""
+        cfg = self.cfg
+        width, height = cfg.detail_scale * cfg.width, cfg.detail_scale * cfg.height
+        _, _, rgba, _, _ = p.getCameraImage(
+            width, height, frames.gl_view_matrix(T_world_cam), self._P_flat, renderer=RENDERERS[cfg.renderer],
+            flags=p.ER_NO_SEGMENTATION_MASK, shadow=0, physicsClientId=self.client)
+        return self.apply_detail_noise(np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3])
+
+    def apply_detail_noise(self, rgb: np.ndarray) -> np.ndarray:
+        """The sensor's colour noise on a detail-size render."""
+        cfg = self.cfg
+        if cfg.rgb_noise_std <= 0:
+            return rgb.copy()
+        if self._detail_noise_bank is None or self._detail_noise_bank.shape[1:3] != rgb.shape[:2]:
+            self._detail_noise_bank = np.round(self._detail_rng.standard_normal(
+                (RGB_NOISE_BANK // 2, *rgb.shape[:2], 3)) * cfg.rgb_noise_std).astype(np.int16)
+        noise = self._detail_noise_bank[self._detail_rng.integers(len(self._detail_noise_bank))]
+        return np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
 
     def render(self, T_world_cam: np.ndarray):
         """Returns (rgb uint8, clean z-depth float32 with NaN for no hit, seg int32 or None)."""

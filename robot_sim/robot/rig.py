@@ -262,6 +262,18 @@ class Rig:
     def latest_camera_frame(self) -> CameraFrame | None:
         return self._frame
 
+    def detail_image(self, frame: CameraFrame) -> np.ndarray:
+        """The latest frame's colour at D435iConfig.detail_scale x its size, rendered now from the
+        frame's camera pose. On demand, because a detail render costs about four plain ones and a
+        perception pipeline looks at few frames; objects moved since the frame's stamp (at most
+        the last step) show where they are now."""
+        if self.camera is None or self.camera.cfg.detail_scale == 1:
+            raise SimError("detail_image needs a camera with D435iConfig.detail_scale > 1")
+        if frame is not self._frame:
+            raise SimError(f"detail_image: frame at t={frame.stamp:.3f} s is not the latest camera frame "
+                           f"(t={self._frame.stamp if self._frame else float('nan'):.3f} s); the view has moved on")
+        return self.camera.render_detail(frame.T_world_cam_true)
+
     def latest_scan(self) -> Scan | None:
         return self._scan
 

@@ -71,6 +71,9 @@ def _parts():
         (dict(K=np.eye(2)), "K"),
         (dict(T_world_cam=np.diag([1.0, 1.0, 3.0, 1.0])), "T_world_cam"),
         (dict(stamp=float("nan")), "stamp"),
+        (dict(rgb_detail=np.zeros((60, 80, 3), np.uint8)), "rgb_detail"),  # scale 1 is no detail image
+        (dict(rgb_detail=np.zeros((120, 161, 3), np.uint8)), "rgb_detail"),
+        (dict(rgb_detail=np.zeros((120, 160, 3), np.float32)), "rgb_detail"),
     ],
 )
 def test_bad_frames_refused(change, words):
@@ -88,6 +91,13 @@ def test_negative_or_infinite_depth_refused_but_nan_means_invalid():
         parts["depth"][0, 0] = bad
         with pytest.raises(FalhError, match="NaN"):
             RGBDFrame(**parts)
+
+
+def test_detail_image_scale_and_read_only():
+    frame = RGBDFrame(**(_parts() | dict(rgb_detail=np.zeros((180, 240, 3), np.uint8))))
+    assert frame.detail_scale == 3 and view().detail_scale == 1
+    with pytest.raises(ValueError):
+        frame.rgb_detail[0, 0, 0] = 1
 
 
 def test_frame_arrays_are_read_only():

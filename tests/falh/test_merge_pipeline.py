@@ -209,3 +209,38 @@ def test_small_masks_are_cropped_with_context_on_clean_depth_only():
         assert encoded == [expect]
     with pytest.raises(FalhError, match="crop_context"):
         dataclasses.replace(TEST_DOUBLES_PERCEPTION, crop_context=-0.1)
+
+
+def test_detail_crops_cut_the_same_box_from_the_detail_image():
+    import pytest
+
+    from falh.errors import FalhError
+    from falh.perception.crops import tight_crop
+
+    rgb = (np.arange(H * W * 3) % 251).astype(np.uint8).reshape(H, W, 3)
+    detail = np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)
+    small = rect(50, 40, 70, 50)
+    assert np.array_equal(tight_crop(detail, small, 0.1, 60, scale=2), np.repeat(np.repeat(rgb[38:52, 48:72], 2, 0), 2, 1))
+    with pytest.raises(FalhError, match="not 2 x"):
+        tight_crop(rgb, small, scale=2)
+
+    class Spy:
+        """Encodes a crop by its size: plain and detail crops get orthogonal features."""
+        dim = 4
+
+        def encode_images(self, crops):
+            return np.array([[1.0, 0, 0, 0] if c.shape[0] == 20 else [0, 1.0, 0, 0] for c in crops], np.float32)
+
+    frame = two_objects()
+    plain_rgb = frame.rgb
+    frame = dataclasses.replace(frame, rgb_detail=np.repeat(np.repeat(plain_rgb, 2, axis=0), 2, axis=1))
+    masks = np.array([rect(10, 20, 30, 40)])
+    expect = {"off": [1.0, 0, 0, 0], "detail": [0, 1.0, 0, 0], "average": [0.5 ** 0.5, 0.5 ** 0.5, 0, 0]}
+    for mode, feature in expect.items():
+        cfg = dataclasses.replace(TEST_DOUBLES_PERCEPTION, depth_noise_k=0.01, detail_crops=mode)
+        pipeline = PerceptionPipeline(cfg, None, None, None, Spy())
+        assert np.allclose(pipeline.encode_masks(frame, masks), [feature]), mode
+        # A frame without a detail image is encoded from its plain crops whatever the mode.
+        assert np.allclose(pipeline.encode_masks(two_objects(), masks), [[1.0, 0, 0, 0]]), mode
+    with pytest.raises(FalhError, match="detail_crops"):
+        dataclasses.replace(TEST_DOUBLES_PERCEPTION, detail_crops="both")

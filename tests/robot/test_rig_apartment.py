@@ -46,3 +46,29 @@ def test_spawning_inside_apartment_furniture_is_refused(apartment):
     x, y = pieces[0][:2]
     with pytest.raises(SimError, match=f"spawn pose \\(x={x:.3f}, y={y:.3f}"):
         Rig(apartment, RigConfig(camera_enabled=False), spawn_pose=(x, y, 0.0))
+
+
+def test_detail_image_is_the_latest_view_at_twice_the_size(apartment):
+    from dataclasses import replace
+    plain_rig = Rig(apartment, RigConfig(camera=RigConfig().camera.__class__(width=106, height=60)))
+    plain = plain_rig.latest_camera_frame()
+    with pytest.raises(SimError, match="detail_scale"):
+        plain_rig.detail_image(plain)
+    plain_rig.close()
+    cfg = RigConfig(camera=RigConfig().camera.__class__(width=106, height=60, detail_scale=2))
+    rig = Rig(apartment, cfg)
+    frame = rig.latest_camera_frame()
+    # The detail stream has noise of its own: the plain frames are those of a camera without it.
+    assert np.array_equal(frame.rgb, plain.rgb) and np.array_equal(frame.depth, plain.depth, equal_nan=True)
+    detail = rig.detail_image(frame)
+    assert detail.shape == (120, 212, 3) and detail.dtype == np.uint8
+    # Each 2x2 block sees what the plain pixel sees (edges aside).
+    blocks = detail.reshape(60, 2, 106, 2, 3).astype(float).mean(axis=(1, 3))
+    assert np.median(np.abs(blocks - frame.rgb.astype(float))) < 6.0
+    rig.set_velocity(0.3, 0.3)
+    rig.step(0.5)
+    with pytest.raises(SimError, match="not the latest camera frame"):
+        rig.detail_image(frame)
+    rig.close()
+    with pytest.raises(SimError, match="detail_scale"):
+        replace(cfg.camera, detail_scale=5)

@@ -82,3 +82,20 @@ def test_apartment_queries_rank_the_masks_of_every_frame_together():
     assert best[("apartment_top1", "mug")] == (np.float32(0.6), False, False)
     _apartment_best(best, mug[None], np.array([[0.55, 0.835]], np.float32), texts, ["mug"], {7: ("mug", "white", "a")}, {7: mug})
     assert best[("apartment_top1", "mug")][1] is False  # a lower-scoring view of the mug changes nothing
+
+
+def test_bench_frames_carry_a_noisy_detail_image_only_when_perception_asks():
+    import dataclasses
+
+    from falh.config import EMBEDDED_PERCEPTION
+    from scenarios.bench_perception import BenchConfig, render_bench_frames
+
+    plain = render_bench_frames(BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True))[0][0].view
+    assert plain.rgb_detail is None
+    cfg = BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True,
+                      perception=dataclasses.replace(EMBEDDED_PERCEPTION, detail_crops="average"))
+    view = render_bench_frames(cfg)[0][0].view
+    assert np.array_equal(view.rgb, plain.rgb)  # the detail image's noise draws from its own stream
+    assert view.rgb_detail.shape == (480, 848, 3) and view.frame().detail_scale == 2
+    blocks = view.rgb_detail.reshape(240, 2, 424, 2, 3).astype(float).mean(axis=(1, 3))
+    assert 0.3 < np.median(np.abs(blocks - view.rgb)) < 6.0  # the same view, with noise of its own

@@ -171,6 +171,32 @@ def test_object_candidates_are_approached_and_confirmed(monkeypatch):
         runner_module.RunnerConfig(goal_rank="best")
 
 
+def test_detail_crops_give_every_perceived_frame_the_cameras_detail_image(monkeypatch):
+    """perception.detail_crops: the runner asks the camera for a detail image (RunnerConfig.
+    detail_scale) and hands it, with the frame, to the memory and to fine search."""
+    import dataclasses
+
+    from falh.config import preset
+    from scenarios import runner as runner_module
+
+    with_detail = lambda name: dataclasses.replace(  # noqa: E731
+        preset(name), perception=dataclasses.replace(preset(name).perception, detail_crops="average"))
+    monkeypatch.setattr(runner_module, "falh_preset", with_detail)
+    seen = []
+    plain_rgbd = runner_module._rgbd
+
+    def spy(frame, rgb_detail=None):
+        out = plain_rgbd(frame, rgb_detail)
+        seen.append((out.shape, out.detail_scale))
+        return out
+
+    monkeypatch.setattr(runner_module, "_rgbd", spy)
+    spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
+    (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(detail_scale=3)).run().records
+    assert rec["reason"]
+    assert len(seen) > 5 and {scale for _, scale in seen} == {3}
+
+
 def test_far_candidates_are_looked_at_from_closer():
     """look_within_m: a candidate whose object the memory saw from farther away is looked at from
     look_from_m (or from where the camera sees a low object), facing it; visits say which."""
