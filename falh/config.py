@@ -93,7 +93,10 @@ class PerceptionConfig:
     # Where the frame carries a colour image at a multiple of its size (RGBDFrame.rgb_detail),
     # "detail" encodes each mask's crop cut from it and "average" the mean of that and the plain
     # crop's unit features; "off" never looks at it. The masks are still found at the plain size.
-    detail_crops: str = "off"
+    # Why average: on the tuning seeds under the D435i model it gained 8 of 314 apartment-level
+    # text queries and kept every per-frame figure; "detail" alone gained 11 and lost per-frame
+    # top-1, image and novel-mesh queries (docs/models.md, session 30). Closed loop: docs/scenarios.md.
+    detail_crops: str = "average"
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -314,8 +317,9 @@ TEST_DOUBLES_PERCEPTION = PerceptionConfig(
     box_proposer="test-component-boxes", box_segmenter="test-box-fill", full_segmenter="test-connected-components",
     image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector",
     # Each flat-colour component is one whole object: nothing to join; and the colour encoder
-    # describes a crop by its colours, which surroundings would only dilute.
-    pair_union_max_fraction=0.0, crop_context=0.0)
+    # describes a crop by its colours, which surroundings would only dilute, and which a detail
+    # image would only repeat at four times the render cost.
+    pair_union_max_fraction=0.0, crop_context=0.0, detail_crops="off")
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
@@ -338,10 +342,9 @@ PRESETS: dict[str, FalhConfig] = {
     # The paper's top-K cells however often their object was looked at (no
     # localizer.max_looks_per_object).
     "every-look": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=0)),
-    # Crops cut from a colour image at twice the masks' size where the frame carries one, their
-    # features averaged with the plain crops' (perception.detail_crops; the runner then asks the
-    # camera for the detail image).
-    "detail": FalhConfig(perception=PerceptionConfig(detail_crops="average")),
+    # Crops from the 424x240 colour alone (perception.detail_crops off), as before session 30:
+    # no detail image is rendered.
+    "plain-crops": FalhConfig(perception=PerceptionConfig(detail_crops="off")),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

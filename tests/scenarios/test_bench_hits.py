@@ -90,11 +90,12 @@ def test_bench_frames_carry_a_noisy_detail_image_only_when_perception_asks():
     from falh.config import EMBEDDED_PERCEPTION
     from scenarios.bench_perception import BenchConfig, render_bench_frames
 
-    plain = render_bench_frames(BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True))[0][0].view
+    plain_perception = dataclasses.replace(EMBEDDED_PERCEPTION, detail_crops="off")
+    plain = render_bench_frames(BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True,
+                                            perception=plain_perception))[0][0].view
     assert plain.rgb_detail is None
-    cfg = BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True,
-                      perception=dataclasses.replace(EMBEDDED_PERCEPTION, detail_crops="average"))
-    view = render_bench_frames(cfg)[0][0].view
+    assert EMBEDDED_PERCEPTION.detail_crops != "off"
+    view = render_bench_frames(BenchConfig(seeds=(4,), views_per_apartment=1, sensor_noise=True))[0][0].view
     assert np.array_equal(view.rgb, plain.rgb)  # the detail image's noise draws from its own stream
     assert view.rgb_detail.shape == (480, 848, 3) and view.frame().detail_scale == 2
     blocks = view.rgb_detail.reshape(240, 2, 424, 2, 3).astype(float).mean(axis=(1, 3))
