@@ -215,6 +215,7 @@ class EpisodeRunner:
         self.episode_id = episode_id or scenario.name
         self._last_falh_frame: tuple | None = None  # (camera frame, its RGBDFrame)
         self._last_submitted = None  # the camera frame last handed to the memory
+        self._detail = False  # whether perceived frames carry the camera's detail image (_rig_config)
 
     # ---- set-up -----------------------------------------------------------------------------
     def _check_events(self, apt) -> None:
