@@ -41,6 +41,10 @@ class NavigatorConfig:
     # closes, as between a studio's furniture. It is also the way back out of such a gap.
     # None, the default, never squeezes (not yet shown to help the closed loop).
     squeeze_margin_m: float | None = None
+    # Squeeze any goal the plain inflation leaves unreachable (or whose start it blocks). False:
+    # only goals set with squeeze=True, so that a caller can squeeze the last metres to an object
+    # while every other drive keeps the safety margin.
+    auto_squeeze: bool = True
 
 
 class NavCommand(FollowCommand):
@@ -178,7 +182,7 @@ class Navigator:
         result = self._plan_with_margin(grid, pose)
         if result is None:
             result = self.planner.plan(grid, pose.xy, self.goal.xy)
-        if result.status in ("unreachable", "start_blocked") and self._inflation_m is None:
+        if self.config.auto_squeeze and result.status in ("unreachable", "start_blocked") and self._inflation_m is None:
             squeezed = self._plan_squeezed(pose)
             if squeezed is not None:
                 result = squeezed

@@ -79,6 +79,11 @@ class RunnerConfig:
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
     squeeze_beyond_m: float = 1.2
+    # The squeeze inflation those retries plan on: the robot radius plus this margin, for the
+    # approaches to objects only (exploration and view poses keep the map's safety margin). None:
+    # approaches never squeeze. Why: the tuning suite lost three found objects (two of them
+    # confident matches) when no pose within 1.5 m was free on the plain inflation (session 31).
+    approach_squeeze_margin_m: float | None = None
     # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
     # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
     approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(max_radius_m=1.4))
@@ -167,6 +172,8 @@ class RunnerConfig:
         if self.close_look_m < 0 or (self.close_look_m > 0 and self.close_look_beyond_m <= self.close_look_m):
             raise ScenarioError(f"runner.close_look_m: need 0 (off) or 0 < close_look_m < close_look_beyond_m, got "
                                 f"{self.close_look_m} and {self.close_look_beyond_m}")
+        if self.approach_squeeze_margin_m is not None and self.approach_squeeze_margin_m < 0:
+            raise ScenarioError(f"runner.approach_squeeze_margin_m: need None (off) or >= 0, got {self.approach_squeeze_margin_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
             raise ScenarioError(f"runner.goal_rank_coarse_weight: need 0 <= w <= 1, got {self.goal_rank_coarse_weight}")
 
@@ -276,7 +283,7 @@ class EpisodeRunner:
         text_encoder = TEXT_ENCODERS.create(cfg.perception.text_encoder, cfg.perception)
         memory = Memory(cfg.memory, cfg.perception.feature_dim)
         fine = FineSearch.from_config(cfg, pipeline)
-        session = RobotSession(rig, navigator_config_for(rig.config, deterministic=self.config.deterministic),
+        session = RobotSession(rig, self._navigator_config(rig.config),
                                control_period_s=self.config.control_period_s, keyframes=self.config.keyframes)
         self.apt, self.session, self.fine, self.cfg, self.memory = apt, session, fine, cfg, memory
         self._during: list[EventSpec] = []  # this query's events still to fire
@@ -584,6 +591,14 @@ class EpisodeRunner:
             for key in ("success", "spl", "candidates_visited", "time_s"):
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
+
+    def _navigator_config(self, rig_config):
+        """The robot's navigation limits; with approach_squeeze_margin_m, a squeeze inflation that
+        only the object approaches ask for."""
+        nav_config = navigator_config_for(rig_config, deterministic=self.config.deterministic)
+        if self.config.approach_squeeze_margin_m is None:
+            return nav_config
+        return dataclasses.replace(nav_config, squeeze_margin_m=self.config.approach_squeeze_margin_m, auto_squeeze=False)
 
     def _check_view(self, cand, pose: Pose2D, encoded, visit: dict, search_end: float, deadline: float,
                     looked: list, checked: list, possible: list) -> str:
@@ -936,15 +951,22 @@ class EpisodeRunner:
                 return status, f"{prefix}{status}: {why}"
         # No ring pose sees the goal (cramped rooms: its furniture hides it from every free
         # pose): stop as near to it as the map allows; success only asks for 1.5 m.
-        nearest = nearest_reachable_pose(self.session.nav.cost_grid(squeeze), self.session.pose(), (gx, gy),
-                                         attempts[0][0])
-        if nearest is not None:
+        # The map fills in on the way (tuning/401: "clearance 0.27 m is less than the 0.28 m the
+        # robot needs" at the pose chosen), so a pose that became blocked is chosen again.
+        for _ in range(self.config.view_goal_retries + 1):
+            nearest = nearest_reachable_pose(self.session.nav.cost_grid(squeeze), self.session.pose(), (gx, gy),
+                                             attempts[0][0])
+            if nearest is None:
+                break
             try:
                 status, why = self.session.drive_to(nearest, deadline, squeeze=squeeze)
             except NavigationError as exc:
                 status, why = "refused", str(exc)
+                break
             if status == "reached":
                 return status, prefix + "reached the nearest free pose"
+            if status != "unreachable" or not self.session.nav.goal_blocked:
+                break
         return status, f"{prefix}{status}: {why}"
 
     def _score_visits(self, visits: list[dict], truth: QueryTruth) -> list[dict]:

@@ -129,6 +129,21 @@ def test_a_gap_only_the_safety_margin_closes_is_squeezed_through_and_back():
     assert strict.stats.relaxed_plans == 1 and strict.stats.squeezes == 0
 
 
+def test_without_auto_squeeze_only_a_goal_set_to_squeeze_goes_through_the_gap():
+    """auto_squeeze=False (the runner's object approaches): the same door stays closed to an
+    ordinary goal, which ends unreachable, and opens to one set with squeeze=True."""
+    world = World.empty(6.0, 3.0).box(2.95, 0.0, 3.05, 3.0).box(2.95, 1.2, 3.05, 1.8, value=False)
+    mapped = premapped(world, [(1.0, 1.5, 0.0), (2.0, 1.5, 0.0), (4.0, 1.5, 0.0), (5.0, 1.5, 0.0)])
+    nav = Navigator(NavigatorConfig(squeeze_margin_m=0.0, auto_squeeze=False), mapped.map)
+    robot = Unicycle(Pose2D(1.0, 1.5, 0.0))
+    nav.set_goal(Pose2D(5.0, 1.5, 0.0))
+    run = closed_loop(nav, world, robot, max_t=30.0)
+    assert run["status"] == "unreachable" and nav.stats.squeezes == 0, run["reason"]
+    nav.set_goal(Pose2D(5.0, 1.5, 0.0), squeeze=True)
+    run = closed_loop(nav, world, robot, max_t=90.0)
+    assert run["status"] == "reached" and run["collisions"] == 0, run["reason"]
+
+
 def test_a_door_driven_through_stays_open_when_a_later_scan_narrows_it():
     """dynamic/203: a 0.7 m door is open on the plain inflation by one cell; a later scan adds a
     wall cell and, without the traversed layer, cuts the rooms apart for a whole query."""

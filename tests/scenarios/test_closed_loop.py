@@ -418,6 +418,48 @@ def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
         RunnerConfig(view_goal_retries=-1)
 
 
+def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(monkeypatch):
+    """approach_squeeze_margin_m: the navigator squeezes only when asked, and an approach that the
+    plain inflation leaves unfinished runs again on the squeeze grid; the nearest free pose is
+    chosen again when the map blocks it on the way."""
+    from types import SimpleNamespace
+
+    from robot_sim.robot.rig import rig_preset
+    from navigation.types import Pose2D
+    from scenarios import runner as runner_module
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02)
+    nav_config = runner._navigator_config(rig_preset("default"))
+    assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
+    runner.config = RunnerConfig()
+    assert runner._navigator_config(rig_preset("default")).squeeze_margin_m is None
+
+    drives = []  # (goal, squeeze)
+
+    def drive_to(goal, deadline, squeeze=False):
+        drives.append((goal, squeeze))
+        blocked = not squeeze or len([d for d in drives if d[1]]) == 1  # plain: blocked; squeeze: once
+        session.nav.goal_blocked = blocked
+        return ("unreachable", "goal is inside an obstacle") if blocked else ("reached", "")
+
+    robot = Pose2D(0.0, 0.0, 0.0)
+    session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=0.245,
+                                                  cost_grid=lambda squeeze=False: squeeze),
+                              drive_to=drive_to, pose=lambda: robot, turn_to=lambda yaw, deadline: True)
+    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02)
+    nearest = iter(Pose2D(1.0 + 0.1 * k, 0.0, 0.0) for k in range(20))
+    monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
+    monkeypatch.setattr(runner_module, "nearest_reachable_pose", lambda grid, *a: next(nearest))
+    assert runner._approach((2.0, 0.0, 0.5), 100.0) == "squeezed: reached the nearest free pose"
+    retries = runner.config.view_goal_retries + 1
+    assert [squeeze for _, squeeze in drives] == [False] * retries + [True, True]
+    assert len({goal for goal, _ in drives}) == len(drives)  # a new pose each time
+    with pytest.raises(ScenarioError, match="approach_squeeze_margin_m"):
+        RunnerConfig(approach_squeeze_margin_m=-0.1)
+
+
 def test_close_looks_target_the_object_like_places_seen_only_from_afar():
     """A place counts once (masks near a better one join it), by its nearest view; masks with a
     low object prior (walls, furniture faces) are never a reason to drive."""
