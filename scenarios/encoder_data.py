@@ -54,6 +54,22 @@ class CropDataConfig:
     # Two differently jittered and augmented crops per object and view: rendering a view costs
     # ~30x more than one more crop's backbone pass.
     max_crops_per_object_view: int = 2
+    # The share of crops cut from the view's colour detail image (the same box at detail_scale x
+    # the pixels), as the pipeline's perception.detail_crops cuts them; 0 = plain crops only.
+    # A share, not every crop: "average" encodes both crops of each mask, so the head sees both.
+    detail_fraction: float = 0.0
+    detail_scale: int = 2
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.detail_fraction <= 1.0:
+            raise ValueError(f"CropDataConfig.detail_fraction must be in [0, 1], got {self.detail_fraction}")
+        if self.detail_scale < 2:
+            raise ValueError(f"CropDataConfig.detail_scale must be >= 2, got {self.detail_scale}")
+
+    @property
+    def render_scale(self) -> int:
+        """The detail scale views are rendered with (1: none)."""
+        return self.detail_scale if self.detail_fraction > 0 else 1
 
 
 @dataclass(frozen=True)
@@ -91,6 +107,16 @@ class CropSet:
 
     def __len__(self) -> int:
         return len(self.crops)
+
+
+def cut(view: SimView, box: tuple[int, int, int, int], rng: np.random.Generator, detail_fraction: float) -> np.ndarray:
+    """The box's pixels, from the view's detail image with probability detail_fraction (rng is
+    the pass's own choice stream, so its views and boxes are those of the plain pass)."""
+    x0, y0, x1, y1 = box
+    if view.rgb_detail is not None and detail_fraction > 0 and rng.random() < detail_fraction:
+        s = view.rgb_detail.shape[0] // view.rgb.shape[0]
+        return np.ascontiguousarray(view.rgb_detail[s * y0:s * y1, s * x0:s * x1])
+    return np.ascontiguousarray(view.rgb[y0:y1, x0:x1])
 
 
 def jittered_box(bbox: tuple[int, int, int, int], shape: tuple[int, int], rng: np.random.Generator) -> tuple[int, int, int, int]:
@@ -272,7 +298,8 @@ def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, traini
         records = {o.body_id: o for o in apt.registry}
         furniture = furniture_bodies(apt)
         structural = set(apt.static_body_ids) - set(furniture)
-        for view in views_of(apt, rng, n_views, targeted, view_cfg):
+        frac, pick = config.detail_fraction, np.random.default_rng([seed, 83 if augment_cfg is None else 84])
+        for view in views_of(apt, rng, n_views, targeted, view_cfg, detail_scale=config.render_scale):
             boxes = instance_boxes(view.body_ids)
             for body, (count, bbox) in boxes.items():
                 rec = records.get(body)
@@ -283,22 +310,21 @@ def crops_from_apartment(seed: int, config: CropDataConfig, out: CropSet, traini
                     continue  # held out of training entirely
                 split = SPLIT_TRAIN if training else (SPLIT_NOVEL if novel else SPLIT_SEEN)
                 for _ in range(config.max_crops_per_object_view if training else 1):
-                    x0, y0, x1, y1 = jittered_box(bbox, view.body_ids.shape, rng) if training else bbox
-                    crop = view.rgb[y0:y1, x0:x1]
-                    out.add(augment(crop, rng) if training else np.ascontiguousarray(crop), rec.category,
+                    box = jittered_box(bbox, view.body_ids.shape, rng) if training else bbox
+                    crop = cut(view, box, pick, frac)
+                    out.add(augment(crop, rng) if training else crop, rec.category,
                             recoloured.get(body, rec.colour), rec.variant, split, seed)
             big = [(b, bb) for b, (c, bb) in boxes.items() if b in furniture and c >= config.min_furniture_px]
             for k in rng.permutation(len(big))[: config.furniture_per_view]:
                 body, bbox = big[int(k)]
-                x0, y0, x1, y1 = jittered_box(bbox, view.body_ids.shape, rng)
-                out.add(augment(view.rgb[y0:y1, x0:x1], rng) if training else view.rgb[y0:y1, x0:x1].copy(),
+                crop = cut(view, jittered_box(bbox, view.body_ids.shape, rng), pick, frac)
+                out.add(augment(crop, rng) if training else crop,
                         furniture[body], None, "furniture", SPLIT_TRAIN if training else SPLIT_SEEN, seed)
             structure = np.isin(view.body_ids, list(structural)) | (view.body_ids == NO_BODY)
             for _ in range(config.background_per_view):
                 box = _background_box(view, structure, rng)
                 if box is not None:
-                    x0, y0, x1, y1 = box
-                    out.add(augment(view.rgb[y0:y1, x0:x1], rng), BACKGROUND, None, BACKGROUND,
+                    out.add(augment(cut(view, box, pick, frac), rng), BACKGROUND, None, BACKGROUND,
                             SPLIT_TRAIN if training else SPLIT_SEEN, seed)
 
 
@@ -308,7 +334,7 @@ MaskLooks = Callable[[SimView], list[tuple[np.ndarray, list[np.ndarray]]]]
 
 
 def crops_from_pipeline_masks(seed: int, n_views: int, out: CropSet, augment_cfg: AugmentConfig, looks: MaskLooks,
-                              view_cfg: ViewConfig = ViewConfig(), min_majority: float = 0.5) -> None:
+                              view_cfg: ViewConfig = ViewConfig(), min_majority: float = 0.5, detail_scale: int = 1) -> None:
     """Training crops cut the way the pipeline cuts them: each of its own masks on a training view,
     labelled by the instance holding >= min_majority of the mask (an object, a furniture piece,
     or walls/floor as background). Masks with no such majority are not used. The scene gets the
@@ -319,7 +345,7 @@ def crops_from_pipeline_masks(seed: int, n_views: int, out: CropSet, augment_cfg
         add_procedural_objects(apt, augment_cfg.procedural_objects, rng)
         records = {o.body_id: o for o in apt.registry}
         furniture = furniture_bodies(apt)
-        for view in views_of(apt, rng, n_views, augment_cfg.targeted_fraction, view_cfg):
+        for view in views_of(apt, rng, n_views, augment_cfg.targeted_fraction, view_cfg, detail_scale=detail_scale):
             for masks, crops in looks(view):
                 for m, crop in zip(masks, crops):
                     ids, counts = np.unique(view.body_ids[m], return_counts=True)

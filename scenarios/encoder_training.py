@@ -102,7 +102,10 @@ def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "pla
     """Identifies one apartment's rendered crops (each apartment draws from its own seed, so
     adding apartments never changes the others'). The crop size only enters the feature
     cache's name: a new input size re-runs the backbone on stored crops, not the renderer."""
-    fields = {"v": DATA_VERSION, "seed": seed, "training": training, "data": asdict(cfg.data),
+    data = asdict(cfg.data)
+    if not cfg.data.detail_fraction:  # plain crops: the keys of caches rendered before detail crops
+        data.pop("detail_fraction"), data.pop("detail_scale")
+    fields = {"v": DATA_VERSION, "seed": seed, "training": training, "data": data,
               "novel": sorted(NOVEL_MESH_VARIANTS)}
     if kind != "plain":
         fields["augment"] = asdict(cfg.augment)
@@ -132,19 +135,30 @@ def _pipeline(**overrides) -> "PerceptionPipeline":
     return PerceptionPipeline.from_config(replace(EMBEDDED_PERCEPTION, **overrides))
 
 
-def _session3_looks(seed: int) -> MaskLooks:
+def _either(plain: list[np.ndarray], detail: list[np.ndarray] | None, rng: np.random.Generator,
+            detail_fraction: float) -> list[np.ndarray]:
+    """Per mask, its detail crop with probability detail_fraction, else its plain crop."""
+    if detail is None or detail_fraction <= 0:
+        return plain
+    return [d if rng.random() < detail_fraction else c for c, d in zip(plain, detail)]
+
+
+def _session3_looks(seed: int, data: CropDataConfig) -> MaskLooks:
     """The committed head's mask pass: clean renders, box crops, the segmentation of session 3
     (before the adjacent-fragment unions, the depth median and the objectness map), which its
     cache key names."""
     pipeline = _pipeline(pair_union_max_fraction=0.0, depth_median_px=0, full_segmenter="rgbd-colour-geometric")
+    rng = np.random.default_rng([seed, 82])
 
     def looks(view):
         masks = pipeline.segment(view.frame()).masks
-        return [(masks, [tight_crop(view.rgb, m) for m in masks])]
+        detail = None if view.rgb_detail is None else [
+            tight_crop(view.rgb_detail, m, scale=view.rgb_detail.shape[0] // view.rgb.shape[0]) for m in masks]
+        return [(masks, _either([tight_crop(view.rgb, m) for m in masks], detail, rng, data.detail_fraction))]
     return looks
 
 
-def _clean_and_sensor_looks(seed: int) -> MaskLooks:
+def _clean_and_sensor_looks(seed: int, data: CropDataConfig) -> MaskLooks:
     """Each view twice, as the default pipeline sees it: the clean render (the benchmark's input,
     small masks cut with context) and the render through the robot's D435i model, segmented with
     the sensor's noise known (the closed loop's input)."""
@@ -153,22 +167,26 @@ def _clean_and_sensor_looks(seed: int) -> MaskLooks:
     sensor_cfg = D435iConfig()
     sensor = D435iCamera(-1, sensor_cfg, np.random.default_rng([seed, 81]))  # no client: it only adds noise
     clean, noisy = _pipeline(), _pipeline(depth_noise_k=sensor_cfg.depth_noise_k)
+    rng = np.random.default_rng([seed, 82])
 
     def looks(view):
         frame = view.frame()
         rgb, depth = sensor.apply_sensor_model(view.rgb, view.depth)
-        noisy_frame = replace(frame, rgb=rgb, depth=depth)
+        noisy_detail = None if view.rgb_detail is None else sensor.apply_detail_noise(view.rgb_detail)
+        noisy_frame = replace(frame, rgb=rgb, depth=depth, rgb_detail=noisy_detail)
         out = []
         for pipeline, f in ((clean, frame), (noisy, noisy_frame)):
             masks = pipeline.segment(f).masks
-            out.append((masks, pipeline.crops(f, masks)))
+            detail = None if f.rgb_detail is None else pipeline.crops(f, masks, detail=True)
+            out.append((masks, _either(pipeline.crops(f, masks), detail, rng, data.detail_fraction)))
         return out
     return looks
 
 
 @dataclass(frozen=True)
 class MaskPass:
-    looks: Callable[[int], MaskLooks]  # apartment seed -> how each of its views is segmented and cut
+    # (apartment seed, crop data settings) -> how each of its views is segmented and cut
+    looks: Callable[[int, CropDataConfig], MaskLooks]
     cache_fields: Callable[[], dict]  # what the pass's crops depend on, for the cache key
 
 
@@ -194,7 +212,8 @@ def apartment_crops(cfg: TrainConfig, seed: int, training: bool, cache_dir: Path
         return load_npz(path, ("pixels", "shapes", *LABEL_ARRAYS), "crop cache")
     crops = CropSet.empty()
     if kind == "masks":
-        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, MASK_PASSES[cfg.mask_pass].looks(seed))
+        crops_from_pipeline_masks(seed, cfg.mask_views, crops, cfg.augment, MASK_PASSES[cfg.mask_pass].looks(seed, cfg.data),
+                                  detail_scale=cfg.data.render_scale)
     else:
         crops_from_apartment(seed, cfg.data, crops, training, augment_cfg=cfg.augment if kind == "augmented" else None)
     arrays = {"pixels": np.concatenate([c.reshape(-1) for c in crops.crops]).astype(np.uint8),

@@ -29,6 +29,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how the mask pass segments and cuts its views (session-3 reproduces the committed head)")
     p.add_argument("--val-apartments", type=non_negative_int, default=d.n_val_apartments, help="validation apartments")
     p.add_argument("--views", type=non_negative_int, default=CropDataConfig.views_per_apartment, help="views per apartment")
+    p.add_argument("--detail-fraction", type=float, default=CropDataConfig.detail_fraction,
+                   help="share of crops cut from each view's colour detail image (perception.detail_crops; 0 = none)")
     p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
     p.add_argument("--hidden", type=non_negative_int, default=d.hidden, help="hidden width of the head (0 = linear)")
     p.add_argument("--ensemble", type=non_negative_int, default=d.ensemble, help="heads trained from consecutive seeds and merged")
@@ -42,7 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> dict:
     cfg = TrainConfig(seed=args.seed, n_train_apartments=args.train_apartments, n_val_apartments=args.val_apartments,
-                      data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views), epochs=args.epochs,
+                      data=dataclasses.replace(CropDataConfig(), views_per_apartment=args.views,
+                                               detail_fraction=args.detail_fraction), epochs=args.epochs,
                       hidden=args.hidden, n_augment_apartments=args.augment_apartments,
                       n_mask_apartments=args.mask_apartments, mask_pass=args.mask_pass, ensemble=max(1, args.ensemble),
                       tune_from_block=args.tune_from_block, tune_lr=args.tune_lr)
