@@ -81,9 +81,15 @@ class RunnerConfig:
     squeeze_beyond_m: float = 1.2
     # The squeeze inflation those retries plan on: the robot radius plus this margin, for the
     # approaches to objects only (exploration and view poses keep the map's safety margin). None:
-    # approaches never squeeze. Why: the tuning suite lost three found objects (two of them
-    # confident matches) when no pose within 1.5 m was free on the plain inflation (session 31).
+    # approaches never squeeze. Why an option: the tuning suite lost three found objects (two of
+    # them confident matches) when no pose within 1.5 m was free on the plain inflation; with 0.02
+    # and approach_nearest_retries 2 it went 33 -> 30 of 50 (+0 -3; one of the three came within
+    # 3 mm of 1.5 m, another 2.1 m). Off (docs/scenarios.md, session 31).
     approach_squeeze_margin_m: float | None = None
+    # The nearest free pose an approach falls back to is chosen again on the current map this
+    # many times when the map blocks it on the way (tuning/401 q1: "clearance 0.27 m is less than
+    # the 0.28 m the robot needs"). 0 = off: measured only together with the squeeze above.
+    approach_nearest_retries: int = 0
     # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
     # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
     approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(max_radius_m=1.4))
@@ -163,6 +169,8 @@ class RunnerConfig:
         if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
             raise ScenarioError(f"runner.look_from_m: need 0 < look_from_m < look_within_m, got {self.look_from_m} "
                                 f"and {self.look_within_m}")
+        if self.approach_nearest_retries < 0:
+            raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
         if self.view_goal_retries < 0:
             raise ScenarioError(f"runner.view_goal_retries: need >= 0, got {self.view_goal_retries}")
         if self.candidate_check not in CANDIDATE_CHECKS:
@@ -953,7 +961,7 @@ class EpisodeRunner:
         # pose): stop as near to it as the map allows; success only asks for 1.5 m.
         # The map fills in on the way (tuning/401: "clearance 0.27 m is less than the 0.28 m the
         # robot needs" at the pose chosen), so a pose that became blocked is chosen again.
-        for _ in range(self.config.view_goal_retries + 1):
+        for _ in range(self.config.approach_nearest_retries + 1):
             nearest = nearest_reachable_pose(self.session.nav.cost_grid(squeeze), self.session.pose(), (gx, gy),
                                              attempts[0][0])
             if nearest is None:

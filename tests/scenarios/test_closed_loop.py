@@ -448,16 +448,21 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=0.245,
                                                   cost_grid=lambda squeeze=False: squeeze),
                               drive_to=drive_to, pose=lambda: robot, turn_to=lambda yaw, deadline: True)
-    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02)
+    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02, approach_nearest_retries=2)
     nearest = iter(Pose2D(1.0 + 0.1 * k, 0.0, 0.0) for k in range(20))
     monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
     monkeypatch.setattr(runner_module, "nearest_reachable_pose", lambda grid, *a: next(nearest))
     assert runner._approach((2.0, 0.0, 0.5), 100.0) == "squeezed: reached the nearest free pose"
-    retries = runner.config.view_goal_retries + 1
-    assert [squeeze for _, squeeze in drives] == [False] * retries + [True, True]
+    assert [squeeze for _, squeeze in drives] == [False] * 3 + [True, True]
     assert len({goal for goal, _ in drives}) == len(drives)  # a new pose each time
+    drives.clear()
+    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02)  # no retries: one drive a pass
+    assert runner._approach((2.0, 0.0, 0.5), 100.0).startswith("squeezed: unreachable")
+    assert [squeeze for _, squeeze in drives] == [False, True]
     with pytest.raises(ScenarioError, match="approach_squeeze_margin_m"):
         RunnerConfig(approach_squeeze_margin_m=-0.1)
+    with pytest.raises(ScenarioError, match="approach_nearest_retries"):
+        RunnerConfig(approach_nearest_retries=-1)
 
 
 def test_close_looks_target_the_object_like_places_seen_only_from_afar():
