@@ -114,7 +114,7 @@ def cut(view: SimView, box: tuple[int, int, int, int], rng: np.random.Generator,
     the pass's own choice stream, so its views and boxes are those of the plain pass)."""
     x0, y0, x1, y1 = box
     if view.rgb_detail is not None and detail_fraction > 0 and rng.random() < detail_fraction:
-        s = view.rgb_detail.shape[0] // view.rgb.shape[0]
+        s = view.detail_scale
         return np.ascontiguousarray(view.rgb_detail[s * y0:s * y1, s * x0:s * x1])
     return np.ascontiguousarray(view.rgb[y0:y1, x0:x1])
 

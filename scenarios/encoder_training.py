@@ -153,7 +153,7 @@ def _session3_looks(seed: int, data: CropDataConfig) -> MaskLooks:
     def looks(view):
         masks = pipeline.segment(view.frame()).masks
         detail = None if view.rgb_detail is None else [
-            tight_crop(view.rgb_detail, m, scale=view.rgb_detail.shape[0] // view.rgb.shape[0]) for m in masks]
+            tight_crop(view.rgb_detail, m, scale=view.detail_scale) for m in masks]
         return [(masks, _either([tight_crop(view.rgb, m) for m in masks], detail, rng, data.detail_fraction))]
     return looks
 

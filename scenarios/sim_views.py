@@ -71,6 +71,11 @@ class SimView:
     T_world_cam: np.ndarray
     rgb_detail: np.ndarray | None = None  # the same view's colour at an integer multiple of its size
 
+    @property
+    def detail_scale(self) -> int:
+        """rgb_detail's size over rgb's (1 without a detail image): RGBDFrame's rule, checked there."""
+        return self.frame().detail_scale
+
     def frame(self, stamp: float = 0.0) -> RGBDFrame:
         return RGBDFrame(self.rgb, self.depth, self.K, self.T_world_cam, stamp, self.rgb_detail)
 
