@@ -25,12 +25,12 @@ from scenarios.metrics import summarise
 from scenarios.runner import EpisodeRunner, RunnerConfig
 from scenarios.spec import Scenario, load_scenario
 
-SUITES_DIR = Path(__file__).parent  # built-in suites: scenarios/static, dynamic, tuning
-BUILTIN_SUITES = ("static", "dynamic", "tuning")
+SUITES_DIR = Path(__file__).parent  # built-in suites: scenarios/static, dynamic, tuning, tuning-b
+BUILTIN_SUITES = ("static", "dynamic", "tuning", "tuning-b")
 
 
 def resolve_suite(name_or_path: str) -> list[Path]:
-    """A folder of YAML files, one YAML file, or a built-in suite name (`static`, `dynamic`, `tuning`)."""
+    """A folder of YAML files, one YAML file, or a built-in suite name (`static`, `dynamic`, `tuning`, `tuning-b`)."""
     path = Path(name_or_path)
     if not path.exists() and name_or_path in BUILTIN_SUITES:
         path = SUITES_DIR / name_or_path

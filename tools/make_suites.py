@@ -5,8 +5,9 @@ plain names, synonyms, colour-qualified names (targeting that one object), descr
 ("something to drink coffee from") and reference-image queries. The dynamic suite also moves
 objects after exploration and between / during queries, so that some targets are relocated.
 
-The `tuning` suite is built like `dynamic` (static and relocated targets) on flats of its own:
-judge a closed-loop change there first, then run the reported `static` and `dynamic` suites once.
+The `tuning` and `tuning-b` suites are built like `dynamic` (static and relocated targets) on
+flats of their own: judge a closed-loop change there first, then run the reported `static` and
+`dynamic` suites once.
 
     python tools/make_suites.py            # all three
     python tools/make_suites.py tuning     # only the named suites
@@ -29,8 +30,12 @@ STATIC = [(301, "two_room"), (302, "studio"), (303, "corridor"), (304, "two_room
 DYNAMIC = [(201, "two_room"), (202, "studio"), (203, "corridor"), (204, "two_room"), (205, "studio")]
 # Seeds 400+: apart from the reported suites and from training (held out for tuning).
 TUNING = [(401, "two_room"), (402, "studio"), (403, "corridor"), (404, "two_room"), (405, "studio")]
-SUITE_EPISODES = {"static": STATIC, "dynamic": DYNAMIC, "tuning": TUNING}
-WITH_EVENTS = ("dynamic", "tuning")
+# A second tuning suite on fresh flats (session 32): after some thirty sessions of keeping what
+# scored best on `tuning`, its baseline is a lucky draw (three of its successes are lost by
+# nearly any change), so a screen is judged on flats that chose nothing.
+TUNING_B = [(406, "two_room"), (407, "studio"), (408, "corridor"), (409, "two_room"), (410, "studio")]
+SUITE_EPISODES = {"static": STATIC, "dynamic": DYNAMIC, "tuning": TUNING, "tuning-b": TUNING_B}
+WITH_EVENTS = ("dynamic", "tuning", "tuning-b")
 QUERIES_PER_EPISODE = 10
 KINDS = ["name", "name", "synonym", "colour", "description", "image", "name", "colour", "synonym", "image"]
 

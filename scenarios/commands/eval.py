@@ -10,11 +10,11 @@ from scenarios.evaluate import evaluate, markdown_table, resolve_suite
 from scenarios.errors import ScenarioError
 
 NAME = "eval"
-HELP = "evaluate a suite (static, dynamic, tuning, or a folder of scenario files)"
+HELP = "evaluate a suite (static, dynamic, tuning, tuning-b, or a folder of scenario files)"
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("suite", help="static, dynamic, tuning, a folder of *.yaml, or one file")
+    p.add_argument("suite", help="static, dynamic, tuning, tuning-b, a folder of *.yaml, or one file")
     p.add_argument("--workers", type=non_negative_int, default=1, help="local worker processes (results do not depend on it)")
     p.add_argument("--ray", metavar="ADDRESS", help="run episodes on a Ray cluster (pip install 'falh-sim[ray]')")
     p.add_argument("--out", default=None, help="results folder (default falh-results/<suite>)")
