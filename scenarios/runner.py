@@ -426,23 +426,30 @@ class EpisodeRunner:
     def _fire(self, events: list[EventSpec], when: str) -> None:
         for e in events:
             self.session.stop()
-            if e.action == "move":
-                if e.object in self.removed:
-                    raise ScenarioError(f"{self.scenario.source}: event moves {e.object!r}, which an earlier event removed")
-                r = self.apt.move_object(e.object, to_support=e.to_support, seed=e.seed)
-                self.moved.add(e.object)
-                text = f"{when}: moved {e.object} {r.from_support} -> {r.to_support}"
-            elif e.action == "remove":
-                self.apt.remove_object(e.object)
-                self.removed.add(e.object)
-                text = f"{when}: removed {e.object}"
-            else:
-                rec = self.apt.add_object(e.category, variant=e.variant, support=e.support, seed=e.seed)
-                self.moved.add(rec.id)
-                text = f"{when}: added {rec.id} on {rec.support}"
+            try:
+                text = self._apply(e, when)
+            except SimError as exc:  # the world refused the event: name the file and the event
+                index = self.scenario.events.index(e)
+                raise ScenarioError(f"{self.scenario.source}: events[{index}] ({e.action} "
+                                    f"{e.object or e.category}, {when}): {exc}") from None
             self._event_text(text)
             if self.log:
                 self.log.rl.log_objects(self.log.rec, self.apt.registry)
+
+    def _apply(self, e: EventSpec, when: str) -> str:
+        if e.action == "move":
+            if e.object in self.removed:
+                raise ScenarioError(f"{self.scenario.source}: event moves {e.object!r}, which an earlier event removed")
+            r = self.apt.move_object(e.object, to_support=e.to_support, seed=e.seed)
+            self.moved.add(e.object)
+            return f"{when}: moved {e.object} {r.from_support} -> {r.to_support}"
+        if e.action == "remove":
+            self.apt.remove_object(e.object)
+            self.removed.add(e.object)
+            return f"{when}: removed {e.object}"
+        rec = self.apt.add_object(e.category, variant=e.variant, support=e.support, seed=e.seed)
+        self.moved.add(rec.id)
+        return f"{when}: added {rec.id} on {rec.support}"
 
     def _event_text(self, text: str, level: str = "INFO") -> None:
         if self.log:

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from robot_sim.errors import SimError
 from robot_sim.world import ApartmentConfig, assets, build_apartment
 from scenarios.spec import categories_named
 
@@ -90,6 +91,21 @@ def _dynamic_events(apt, queries: list[dict], rng: np.random.Generator) -> list[
     return events
 
 
+def _make_feasible(apt, events: list[dict], rng: np.random.Generator, tries: int = 20) -> None:
+    """Carry the moves out in order on the freshly built flat and draw a new seed for one that
+    finds no free, stable spot (tuning-b/410's backpack had none in a studio), so that a suite
+    never stops on its own event. Files whose events all work keep their draws byte for byte."""
+    for event in events:
+        for _ in range(tries):
+            try:
+                apt.move_object(event["object"], seed=event["seed"])
+                break
+            except SimError:
+                event["seed"] = int(rng.integers(1000))
+        else:
+            raise SystemExit(f"no seed in {tries} tries moves {event['object']} ({event['at']})")
+
+
 def write(path: Path, data: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(yaml.safe_dump(data, sort_keys=False, width=120))
@@ -112,6 +128,7 @@ def main(argv: list[str]) -> None:
                         "queries": queries}
                 if suite in WITH_EVENTS:
                     data["events"] = _dynamic_events(apt, queries, rng)
+                    _make_feasible(apt, data["events"], rng)
             write(folder / f"{seed}_{template}.yaml", data)
             print(f"wrote {folder / f'{seed}_{template}.yaml'}")
 

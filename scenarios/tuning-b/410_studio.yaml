@@ -61,7 +61,7 @@ events:
 - action: move
   at: after_exploration
   object: backpack_01
-  seed: 501
+  seed: 114
 - action: move
   at: before_query
   query: 6

@@ -79,6 +79,21 @@ def test_missing_event_object_is_a_clear_error(tmp_path):
         evaluate([path], tmp_path / "out")
 
 
+def test_an_event_the_world_refuses_names_the_file_and_the_event(tmp_path):
+    """tuning-b/410's first draft moved a backpack where no free spot was left: the eval stopped
+    on a world error that named neither the scenario nor the event."""
+    import yaml
+
+    bad = dict(TINY, explore={"mode": "waypoints", "waypoints": [[-1.0, 0.5]], "time_limit_s": 5.0},
+               events=[{"action": "move", "at": "before_query", "query": 0, "object": "bowl_01",
+                        "to_support": "kitchen/floor"}])
+    path = tmp_path / "refused.yaml"
+    path.write_text(yaml.safe_dump(bad))
+    with pytest.raises(ScenarioError, match=r"refused.yaml: events\[0\] \(move bowl_01, before query 0\): "
+                                            r"support 'kitchen/floor' cannot host 'bowl_01': a bowl belongs on furniture"):
+        evaluate([path], tmp_path / "out")
+
+
 def test_an_ambiguous_query_text_is_refused_before_exploring(tmp_path):
     """Flat 202 holds a tennis ball and a soccer ball, so "ball" scored against one would fail a right answer."""
     import yaml
