@@ -90,12 +90,6 @@ class RunnerConfig:
     # many times when the map blocks it on the way (tuning/401 q1: "clearance 0.27 m is less than
     # the 0.28 m the robot needs"). 0 = off: measured only together with the squeeze above.
     approach_nearest_retries: int = 0
-    # The ring search around an object's goal reaches out to 2 m (min distance + 1 m), but a pose
-    # beyond the scenario's stop radius fails a query whose goal was right (tuning-b/410 q0
-    # "reached" a pose 1.74 m from its table lamp). With a margin, approach rings end this far
-    # inside that radius (the follower stops up to ~0.1 m short of its goal) and the nearest-free-
-    # pose fallback takes over beyond. None = off, the rings as before (session 33, a screen).
-    approach_stop_margin_m: float | None = None
     # Approach poses: rings around the goal, nearest first, never closer than 0.45 m; the
     # object's own support (a desk, a sofa: up to ~0.7 m deep) does not block the view.
     approach: CandidateGoalConfig = field(default_factory=lambda: CandidateGoalConfig(max_radius_m=1.4))
@@ -186,8 +180,6 @@ class RunnerConfig:
         if self.close_look_m < 0 or (self.close_look_m > 0 and self.close_look_beyond_m <= self.close_look_m):
             raise ScenarioError(f"runner.close_look_m: need 0 (off) or 0 < close_look_m < close_look_beyond_m, got "
                                 f"{self.close_look_m} and {self.close_look_beyond_m}")
-        if self.approach_stop_margin_m is not None and self.approach_stop_margin_m < 0:
-            raise ScenarioError(f"runner.approach_stop_margin_m: need None (off) or >= 0, got {self.approach_stop_margin_m}")
         if self.approach_squeeze_margin_m is not None and self.approach_squeeze_margin_m < 0:
             raise ScenarioError(f"runner.approach_squeeze_margin_m: need None (off) or >= 0, got {self.approach_squeeze_margin_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
@@ -947,12 +939,6 @@ class EpisodeRunner:
         self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
         return outcome
 
-    def _approach_ring_limit(self, view_distance_m: float | None) -> float:
-        """How far from an object's goal the approach rings may reach (approach_stop_margin_m)."""
-        if self.config.approach_stop_margin_m is None or view_distance_m is not None:
-            return math.inf
-        return self.scenario.tolerances.robot_to_target_m - self.config.approach_stop_margin_m
-
     def _approach_on_grid(self, gx: float, gy: float, deadline: float, squeeze: bool,
                           view_distance_m: float | None = None) -> tuple[str, str]:
         """One approach: the ring poses in turn, then the nearest reachable pose; (status, text)."""
@@ -961,14 +947,10 @@ class EpisodeRunner:
         attempts = self.config.approach_attempts
         if view_distance_m is not None:
             attempts = [(max(view_distance_m, d), r) for d, r in attempts]
-        ring_limit = self._approach_ring_limit(view_distance_m)
         for min_view, free_radius in attempts:
-            max_radius = min(max(self.config.approach.max_radius_m, min_view + 1.0), ring_limit)
-            if max_radius <= min_view:
-                continue
             grid = self.session.nav.cost_grid(squeeze)
             cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view, target_free_radius_m=free_radius,
-                                      max_radius_m=max_radius)
+                                      max_radius_m=max(self.config.approach.max_radius_m, min_view + 1.0))
             goal = candidate_goal(grid, Pose2D(gx, gy, 0.0), self.session.pose(), look_at_xy=(gx, gy), config=cfg)
             if goal.pose is None:
                 why = goal.reason

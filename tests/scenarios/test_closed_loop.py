@@ -480,44 +480,6 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
         RunnerConfig(approach_nearest_retries=-1)
 
 
-def test_approach_rings_stay_inside_the_stop_radius_with_a_margin(monkeypatch):
-    """approach_stop_margin_m: no ring pose beyond the scenario's stop radius less the margin, and
-    rings that would start beyond it are skipped; the view-distance approaches keep their rings."""
-    from types import SimpleNamespace
-
-    from navigation.types import Pose2D
-    from scenarios import runner as runner_module
-    from scenarios.runner import EpisodeRunner, RunnerConfig
-    from scenarios.spec import Tolerances
-
-    radii = []
-
-    def no_pose(grid, camera_pose, robot, look_at_xy=None, config=None):
-        radii.append(round(config.max_radius_m, 3))
-        return SimpleNamespace(pose=None, reason="none")
-
-    monkeypatch.setattr(runner_module, "candidate_goal", no_pose)
-    monkeypatch.setattr(runner_module, "nearest_reachable_pose", lambda *a: None)
-    runner = EpisodeRunner.__new__(EpisodeRunner)
-    runner.scenario = SimpleNamespace(tolerances=Tolerances(robot_to_target_m=1.5))
-    runner.session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=None,
-                                                         cost_grid=lambda squeeze=False: None),
-                                     pose=lambda: Pose2D(5.0, 0.0, 0.0), turn_to=lambda yaw, deadline: True)
-
-    def rings(config, view_distance_m=None):
-        radii.clear()
-        runner.config = config
-        runner._approach((0.0, 0.0, 0.5), 100.0, view_distance_m)
-        return radii[:]
-
-    assert rings(RunnerConfig()) == [1.45, 1.75, 2.0, 1.45]
-    assert rings(RunnerConfig(approach_stop_margin_m=0.1)) == [1.4, 1.4, 1.4, 1.4]
-    assert rings(RunnerConfig(approach_stop_margin_m=0.6)) == [0.9, 0.9, 0.9]  # the 1.0 m ring is skipped
-    assert rings(RunnerConfig(approach_stop_margin_m=0.1), view_distance_m=1.2) == [2.2, 2.2, 2.2, 2.2]
-    with pytest.raises(ScenarioError, match="approach_stop_margin_m"):
-        RunnerConfig(approach_stop_margin_m=-0.1)
-
-
 def test_close_looks_target_the_object_like_places_seen_only_from_afar():
     """A place counts once (masks near a better one join it), by its nearest view; masks with a
     low object prior (walls, furniture faces) are never a reason to drive."""
