@@ -21,6 +21,7 @@ from typing import Callable
 
 from falh.config import preset
 from scenarios.errors import ScenarioError
+from scenarios.failures import failure_stage, failure_table, stage_markdown
 from scenarios.metrics import summarise
 from scenarios.runner import EpisodeRunner, RunnerConfig
 from scenarios.spec import Scenario, load_scenario
@@ -216,9 +217,11 @@ def markdown_table(summary: dict, records: list[dict]) -> str:
         lines.append(f"| {name} | {block['queries']} | {fmt(block['success_rate'])} | {fmt(block['spl'])} | "
                      f"{fmt(block['mean_goal_error_m'])} | {fmt(block['mean_candidates_visited'])} | {fmt(block['mean_time_s'])} | "
                      f"{fmt(block.get('max_pose_error_m'))} | {fmt(block.get('memory_first_rate'))} |")
-    lines += ["", "| episode | # | query | kind | target | relocated | success | SPL | goal error | reason |",
-              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    if records:  # where the failures were lost (`falh-sim failures`)
+        lines += [""] + stage_markdown(failure_table({(str(r["episode"]), int(r["query_index"])): r for r in records}))
+    lines += ["", "| episode | # | query | kind | target | relocated | success | SPL | goal error | lost at | reason |",
+              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in records:
         lines.append(f"| {r['episode']} | {r['query_index']} | {r['query']} | {r['kind']} | {r['target']} | {r['relocated']} | "
-                     f"{fmt(r['success'])} | {fmt(r['spl'])} | {fmt(r['goal_error_m'])} | {r['reason']} |")
+                     f"{fmt(r['success'])} | {fmt(r['spl'])} | {fmt(r['goal_error_m'])} | {failure_stage(r) or '-'} | {r['reason']} |")
     return "\n".join(lines) + "\n"

@@ -29,10 +29,12 @@ def _within(value, limit: float) -> bool:
 
 
 def failure_stage(record: dict, tolerances: Tolerances = Tolerances()) -> str | None:
-    """The first stage at which a query was lost (a key of STAGES), None for a success."""
+    """The first stage at which a query was lost (a key of STAGES), None for a success. The goal
+    tolerance is the record's own (its scenario's); records written before session 33 carry
+    none and are read with `tolerances`."""
     if record["success"]:
         return None
-    goal_m = tolerances.goal_to_target_m
+    goal_m = record.get("goal_tolerance_m", tolerances.goal_to_target_m)
     visits = record.get("visits") or []
     if _within(record.get("goal_error_m"), goal_m):
         return "stopped_too_far"
@@ -72,3 +74,13 @@ def failure_table(records: dict[Key, dict], tolerances: Tolerances = Tolerances(
                        "reason": record.get("reason")})
     return {"queries": len(records), "failures": len(listed), "stages": stages,
             "failures_by_memory_rank": ranks, "failed": listed}
+
+
+def stage_markdown(table: dict) -> list[str]:
+    """The stage counts as a markdown table, for `falh-sim failures` and the eval's summary.md."""
+    lines = [f"{table['failures']} of {table['queries']} queries failed", "",
+             "| stage | all | static | relocated | meaning |", "| --- | --- | --- | --- | --- |"]
+    lines += [f"| {name} | {n['all']} | {n['static']} | {n['relocated']} | {STAGES[name]} |"
+              for name, n in table["stages"].items()]
+    ranks = ", ".join(f"{bucket}: {n}" for bucket, n in table["failures_by_memory_rank"].items())
+    return lines + ["", f"the memory's rank for the target when the failed queries began: {ranks}"]

@@ -590,6 +590,7 @@ class EpisodeRunner:
                   **({"also": list(spec.target.also)} if spec.target.also else {}), "relocated": truth.relocated,
                   **{k: (round(v, 4) if isinstance(v, float) and math.isfinite(v) else v) for k, v in scores.items()},
                   "reason": reason, "start_xy": [round(v, 3) for v in start_true],
+                  "goal_tolerance_m": self.scenario.tolerances.goal_to_target_m,  # for `falh-sim failures`
                   # Scoring side: the memory's own rank for the target when the query began (None:
                   # no stored mask near it), and the LiDAR odometry's resets so far this episode.
                   "target_memory_rank": rank_at_start[0],

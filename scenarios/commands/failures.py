@@ -6,7 +6,7 @@ from pathlib import Path
 
 from scenarios.compare import read_query_records
 from scenarios.errors import ScenarioError
-from scenarios.failures import STAGES, failure_table
+from scenarios.failures import failure_table, stage_markdown
 from scenarios.spec import Tolerances
 
 NAME = "failures"
@@ -16,7 +16,8 @@ HELP = "where a run's failed queries were lost: not stored, never visited, not s
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("records", help="a run's queries.jsonl, its .jsonl.gz copy, or its results folder")
     p.add_argument("--goal-tolerance", type=float, default=Tolerances.goal_to_target_m,
-                   help="metres from the target's box that count as a goal on it (the scenarios' tolerance)")
+                   help="metres from the target's box that count as a goal on it, for records that carry no goal_tolerance_m "
+                        "(those written before session 33)")
     p.add_argument("--json", action="store_true")
 
 
@@ -30,12 +31,7 @@ def run(args: argparse.Namespace) -> dict:
 
 
 def format_human(result: dict) -> str:
-    lines = [f"{result['failures']} of {result['queries']} queries failed", "",
-             "| stage | all | static | relocated | meaning |", "| --- | --- | --- | --- | --- |"]
-    lines += [f"| {name} | {n['all']} | {n['static']} | {n['relocated']} | {STAGES[name]} |"
-              for name, n in result["stages"].items()]
-    ranks = ", ".join(f"{bucket}: {n}" for bucket, n in result["failures_by_memory_rank"].items())
-    lines += ["", f"the memory's rank for the target when the failed queries began: {ranks}", ""]
+    lines = stage_markdown(result) + [""]
     lines += [f"{f['stage']:18s} {f['episode']} q{f['query_index']} {f['query']!s} (rank {f['target_memory_rank']}): {f['reason']}"
               for f in result["failed"]]
     return "\n".join(lines)

@@ -52,6 +52,9 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     for key in ("episodes", "queries", "success_rate", "spl", "mean_goal_error_m", "wall_s", "static", "relocated"):
         assert key in summary
     assert summary["relocated"]["queries"] == 1 and summary["static"]["queries"] == 0
+    assert rec["goal_tolerance_m"] == 0.5  # the scenario's, for `falh-sim failures`
+    markdown = (folder / "out" / "summary.md").read_text()
+    assert f"{int(rec['success'] == 0)} of 1 queries failed" in markdown and "| stage | all | static | relocated |" in markdown
     (explored,) = read_jsonl(folder / "out" / "explorations.jsonl")  # one line per episode
     assert explored["episode"] == "tiny" and explored["mode"] == "waypoints" and explored["wall_s"] > 0
     assert 0 < explored["sim_time_s"] <= 40.0 + 1.0 and explored["memory_entries"] > 0

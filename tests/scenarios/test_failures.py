@@ -38,6 +38,8 @@ def test_the_goal_tolerance_moves_the_stage_boundaries():
     record = _record(0, goal_error_m=0.7, visits=[_visit(0.7, 0.7)], rank=1)
     assert failure_stage(record) == "goal_beside_target"
     assert failure_stage(record, Tolerances(goal_to_target_m=0.8)) == "stopped_too_far"
+    assert failure_stage(dict(record, goal_tolerance_m=0.8)) == "stopped_too_far"  # the record's own wins
+    assert failure_stage(dict(record, goal_tolerance_m=0.5), Tolerances(goal_to_target_m=0.8)) == "goal_beside_target"
 
 
 def test_the_table_splits_static_from_relocated_and_buckets_the_memory_rank():
