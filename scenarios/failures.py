@@ -14,7 +14,7 @@ from scenarios.spec import Tolerances
 
 # The stages, in the order a query passes them; a failure is counted at the first one it fails.
 STAGES: dict[str, str] = {
-    "stopped_too_far": "the chosen goal was on the target, but the robot stopped too far from it",
+    "stopped_too_far": "the chosen goal was on the target, and the robot did not stop within the stop radius of it",
     "passed_over": "fine search lifted a goal on the target, and another goal was chosen",
     "goal_beside_target": "the chosen goal was within twice the goal tolerance of the target, not within it",
     "looked_not_seen": "a candidate's memory point lay on the target, and fine search lifted no goal on it",
