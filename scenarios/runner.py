@@ -84,7 +84,8 @@ class RunnerConfig:
     # approaches never squeeze. Why an option: the tuning suite lost three found objects (two of
     # them confident matches) when no pose within 1.5 m was free on the plain inflation; with 0.02
     # and approach_nearest_retries 2 it went 33 -> 30 of 50 (+0 -3; one of the three came within
-    # 3 mm of 1.5 m, another 2.1 m). Off (docs/scenarios.md, session 31).
+    # 3 mm of 1.5 m, another 2.1 m). On tuning-b it fixed both of its stopped-too-far queries and
+    # lost four downstream (+3 -4). Off (docs/scenarios.md, sessions 31 and 33).
     approach_squeeze_margin_m: float | None = None
     # The nearest free pose an approach falls back to is chosen again on the current map this
     # many times when the map blocks it on the way (tuning/401 q1: "clearance 0.27 m is less than
