@@ -165,6 +165,19 @@ class RunnerConfig:
     verify_margin: float = 0.12
     verify_sweep_deg: tuple[float, ...] = (0.0, -25.0, 25.0)
     view_margin_deg: float = 5.0  # the object stands this far above the image's lower edge
+    # A close-up that lifts no mask on the chosen goal (none above tau within same_goal_m) is
+    # evidence against it. Then the next possible goals on other objects whose key lies within
+    # close_duel_margin of the chosen one's are approached in turn, best first, at most
+    # close_duel_max of them and only while close_duel_min_time_s of the query are left. The
+    # first that a close-up confirms becomes the goal; when none does, the robot goes back to
+    # the chosen one. Confident goals are never duelled. 0 = off. Why: on the tuning suites'
+    # records (sessions 26-33) the chosen goal's close-up was accepted for 60 % of the goals on
+    # the target and 38 % of those off it, and of the goals passed over for one whose close-up
+    # failed, 12 of 33 lay within 0.02 of the chosen key, against 2 of 34 distractors behind a
+    # right choice.
+    close_duel_margin: float = 0.0
+    close_duel_max: int = 2
+    close_duel_min_time_s: float = 30.0
 
     def __post_init__(self) -> None:
         if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
@@ -185,6 +198,9 @@ class RunnerConfig:
             raise ScenarioError(f"runner.approach_squeeze_margin_m: need None (off) or >= 0, got {self.approach_squeeze_margin_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
             raise ScenarioError(f"runner.goal_rank_coarse_weight: need 0 <= w <= 1, got {self.goal_rank_coarse_weight}")
+        if self.close_duel_margin < 0 or self.close_duel_max < 0 or self.close_duel_min_time_s < 0:
+            raise ScenarioError(f"runner.close_duel_*: need margin, max and min time >= 0, got {self.close_duel_margin}, "
+                                f"{self.close_duel_max} and {self.close_duel_min_time_s}")
 
 
 @dataclass
@@ -768,19 +784,60 @@ class EpisodeRunner:
         candidate visited: the first view above tau is often a distractor), approached, then
         re-checked from close by for a goal lifted from a nearer, larger view. Close-up scores
         only refine the goal: on our renders they ran lower for true and false matches alike,
-        so they do not re-rank."""
+        so they do not re-rank. A close-up that lifts nothing on the goal can start a duel with
+        the runners-up (close_duel_margin). The visit of the goal returned is marked "chosen"."""
         if not possible:
             return None
         keys = rank if rank is not None else [p[0].score for p in possible]
-        found, visit = possible[int(np.argmax(keys))]
+        order = sorted(range(len(possible)), key=lambda i: -keys[i])  # stable: ties keep visit order
+        best = order[0]
+        found, visit = possible[best]
+        result, confirmed = self._close_up(found, visit, encoded, deadline)
+        if not confirmed and not found.confident and self.config.close_duel_margin > 0:
+            duelled = self._duel(possible, keys, order, encoded, deadline)
+            if duelled is not None:
+                return duelled
+            if visit.get("duels"):  # none confirmed: back to the chosen goal
+                visit["approach_again"] = self._approach(found.goal.aabb_center, deadline)
+        visit["chosen"] = True
+        return result
+
+    def _close_up(self, found: FineResult, visit: dict, encoded, deadline: float) -> tuple[FineResult, bool]:
+        """Approach one possible goal and re-score it from close by: (the goal, refined by the
+        close-up when it lifted one, and whether it did)."""
         visit["approach"] = self._approach(found.goal.aabb_center, deadline)
         frame = self.session.wait_for_fresh_frame(deadline)
         close = None if frame is None else self.fine.verify_near(self._falh_frame(frame), encoded, found.goal.aabb_center,
                                                                   self.config.same_goal_m)
         visit["close_score"] = round(close.score, 4) if close is not None and close.accepted else None
         if close is None or not close.accepted:
-            return found
-        return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident)
+            return found, False
+        return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident), True
+
+    def _duel(self, possible: list, keys: list[float], order: list[int], encoded, deadline: float):
+        """The runners-up within close_duel_margin of the best key, on other objects, approached
+        in turn; the first whose close-up confirms it (marked "chosen"), else None."""
+        cfg = self.config
+        best_found, best_visit = possible[order[0]]
+        tried = [np.asarray(best_found.goal.aabb_center, dtype=float)]
+        best_visit["duels"] = 0
+        for i in order[1:]:
+            if keys[order[0]] - keys[i] > cfg.close_duel_margin or best_visit["duels"] >= cfg.close_duel_max:
+                break
+            found, visit = possible[i]
+            centre = np.asarray(found.goal.aabb_center, dtype=float)
+            if any(np.linalg.norm(centre - t) <= cfg.same_goal_m for t in tried):
+                continue  # the same object as one already looked at from close by
+            if deadline - self.session.sim_time < cfg.close_duel_min_time_s:
+                break
+            tried.append(centre)
+            best_visit["duels"] += 1
+            visit["duel"] = best_visit["duels"]
+            result, confirmed = self._close_up(found, visit, encoded, deadline)
+            if confirmed:
+                visit["chosen"] = True
+                return result
+        return None
 
     def _check_object(self, cand, encoded, visit: dict, end: float) -> tuple[FineResult | None, bool]:
         """Go and look at the object the memory places at the candidate: approach its point, then

@@ -333,6 +333,58 @@ def test_fused_goal_rank_adds_the_cells_score_only_where_the_view_found_the_memo
         RunnerConfig(goal_rank="fused", goal_rank_coarse_weight=1.5)
 
 
+def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_none_does():
+    """close_duel_margin: the chosen goal's close-up lifted nothing on it, so runners-up on other
+    objects within the margin are approached in key order; the first confirmed wins. With none
+    confirmed, the robot returns to the chosen goal. Off, or for a confident goal: no duel."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    def goal(score, xyz, confident=False):
+        return SimpleNamespace(score=score, confident=confident, goal=SimpleNamespace(aabb_center=np.array(xyz, dtype=float)))
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session = SimpleNamespace(sim_time=0.0)
+    approached: list[tuple[float, float]] = []
+    confirms: set[tuple[float, float]] = set()
+
+    def close_up(found, visit, encoded, deadline):
+        xy = tuple(float(v) for v in found.goal.aabb_center[:2])
+        approached.append(xy)
+        visit["approach"] = "reached"
+        return found, xy in confirms
+
+    runner._close_up = close_up
+    runner._approach = lambda xyz, deadline: approached.append(("back", *map(float, xyz[:2]))) or "reached"
+
+    def choose(margin, possible, keys, **cfg):
+        approached.clear()
+        runner.config = RunnerConfig(close_duel_margin=margin, **cfg)
+        return runner._choose_goal(possible, None, 100.0, rank=keys)
+
+    lamp, lamp_again, clock, box, vase = (goal(0.40, [0, 0, 1]), goal(0.39, [0.2, 0, 1]), goal(0.38, [3, 0, 1]),
+                                          goal(0.37, [5, 0, 1]), goal(0.30, [7, 0, 1]))
+    possible = [(g, {}) for g in (lamp, lamp_again, clock, box, vase)]
+    keys = [0.40, 0.395, 0.39, 0.385, 0.30]
+    confirms.update({(5.0, 0.0)})  # only the box's close-up lifts it
+    assert choose(0.0, possible, keys) is lamp and approached == [(0.0, 0.0)]  # off: the paper's choice
+    assert choose(0.02, possible, keys) is box  # the lamp again is the same object: skipped
+    assert approached == [(0.0, 0.0), (3.0, 0.0), (5.0, 0.0)]
+    assert possible[3][1]["chosen"] and possible[3][1]["duel"] == 2 and possible[0][1]["duels"] == 2
+    for _, visit in possible:
+        visit.clear()
+    assert choose(0.02, possible, keys, close_duel_max=1) is lamp  # the clock does not confirm: back
+    assert approached == [(0.0, 0.0), (3.0, 0.0), ("back", 0.0, 0.0)] and possible[0][1]["chosen"]
+    assert choose(0.005, possible, keys) is lamp and approached[-1] == (0.0, 0.0)  # nobody near enough
+    sure = [(goal(0.40, [0, 0, 1], confident=True), {}), (box, {})]
+    assert choose(0.5, sure, [0.40, 0.39]) is sure[0][0] and approached == [(0.0, 0.0)]
+    runner.session.sim_time = 80.0  # 20 s left: no time for a duel
+    assert choose(0.5, [(g, {}) for g in (lamp, box)], [0.40, 0.39]) is lamp and approached == [(0.0, 0.0)]
+    with pytest.raises(ScenarioError, match="close_duel"):
+        RunnerConfig(close_duel_margin=-0.1)
+
+
 def test_scored_visits_name_the_object_under_each_goal():
     from types import SimpleNamespace
 
