@@ -170,11 +170,11 @@ class RunnerConfig:
     # close_duel_margin of the chosen one's are approached in turn, best first, at most
     # close_duel_max of them and only while close_duel_min_time_s of the query are left. The
     # first that a close-up confirms becomes the goal; when none does, the robot goes back to
-    # the chosen one. Confident goals are never duelled. 0 = off. Why: on the tuning suites'
-    # records (sessions 26-33) the chosen goal's close-up was accepted for 60 % of the goals on
-    # the target and 38 % of those off it, and of the goals passed over for one whose close-up
-    # failed, 12 of 33 lay within 0.02 of the chosen key, against 2 of 34 distractors behind a
-    # right choice.
+    # the chosen one. Confident goals are never duelled. 0 = off. Why: over the stored records
+    # (sessions 26-33) the chosen goal's close-up was accepted for 60 % of the goals on the
+    # target and 38 % of those off it; on the tuning suites' records, of the goals passed over
+    # for one whose close-up failed, 12 of 33 lay within 0.02 of the chosen key, against 2 of 34
+    # distractors behind a right choice. tuning-b, session 34: +2 -0 (docs/scenarios.md).
     close_duel_margin: float = 0.0
     close_duel_max: int = 2
     close_duel_min_time_s: float = 30.0
