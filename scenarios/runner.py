@@ -178,6 +178,26 @@ class RunnerConfig:
     close_duel_margin: float = 0.0
     close_duel_max: int = 2
     close_duel_min_time_s: float = 30.0
+    # Close-ups from where the camera sees the object. The camera stands 1.15 m high, pitched 12
+    # degrees down, so from the approach rings (0.45 m and out) a low object lies below the image:
+    # over the stored records (sessions 26-34) the chosen goal's close-up lifted a mask on it for
+    # 1 of 90 goals below 0.2 m, for half of those at 0.2-0.6 m and for 95 % of the on-target
+    # goals at 0.6-1.0 m. > 0: a close-up stands at the view distance for the goal's height
+    # (_view_distance), at most this far, and the goal taken is then approached on the rings when
+    # the robot stands farther than close_up_then_within_m from it. 0 = off: close-ups from the rings.
+    close_up_view_max_m: float = 0.0
+    close_up_then_within_m: float = 1.2
+    # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
+    # close-up saw the object (goals at 0.6-1.0 m), text close-up scores ran median 0.49 (10th
+    # percentile 0.25) on the target and 0.17 (90th percentile 0.31) off it; image ones 0.82 (0.53)
+    # on it and 0.62 off it.
+    close_confirm_text: float = 0.0
+    close_confirm_image: float = 0.0
+    # A confident view ends the search only when its close-up confirms it; one that is not
+    # confirmed stays a possible goal, no longer confident, and the candidates are checked on.
+    # Why: every confident stop on a distractor in the dynamic suite's records had a close-up
+    # that lifted nothing on it or scored 0.17.
+    confident_close_check: bool = False
 
     def __post_init__(self) -> None:
         if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
@@ -201,6 +221,12 @@ class RunnerConfig:
         if self.close_duel_margin < 0 or self.close_duel_max < 0 or self.close_duel_min_time_s < 0:
             raise ScenarioError(f"runner.close_duel_*: need margin, max and min time >= 0, got {self.close_duel_margin}, "
                                 f"{self.close_duel_max} and {self.close_duel_min_time_s}")
+        if self.close_up_view_max_m < 0 or self.close_up_then_within_m <= 0:
+            raise ScenarioError(f"runner.close_up_*: need view_max_m >= 0 (0 = off) and then_within_m > 0, got "
+                                f"{self.close_up_view_max_m} and {self.close_up_then_within_m}")
+        for name in ("close_confirm_text", "close_confirm_image"):
+            if not -1.0 <= getattr(self, name) <= 1.0:
+                raise ScenarioError(f"runner.{name}: must be in [-1, 1] (a cosine), got {getattr(self, name)}")
 
 
 @dataclass
@@ -531,7 +557,8 @@ class EpisodeRunner:
                 reason = "verified the best remaining object"
                 break  # no unchecked object scores higher in the memory than one already confirmed
             sure = max((found for found, _ in possible if found.confident), key=lambda f: f.score, default=None)
-            if sure is not None and not self._memory_outranks(sure, plan.candidates):
+            if sure is not None and not self._memory_outranks(sure, plan.candidates) and (
+                    not self.config.confident_close_check or self._confident_confirmed(possible, sure, encoded, deadline)):
                 break  # a confident view, and no other object the memory scores higher is left
             if not plan.candidates:
                 reason = "no candidate left" if visited else "no memory entries"
@@ -796,27 +823,53 @@ class EpisodeRunner:
         if not confirmed and not found.confident and self.config.close_duel_margin > 0:
             duelled = self._duel(possible, keys, order, encoded, deadline)
             if duelled is not None:
-                return duelled
+                return self._end_near(*duelled, deadline)
             if visit.get("duels"):  # none confirmed: back to the chosen goal
                 visit["approach_again"] = self._approach(found.goal.aabb_center, deadline)
         visit["chosen"] = True
+        return self._end_near(result, visit, deadline)
+
+    def _end_near(self, result: FineResult, visit: dict, deadline: float) -> FineResult:
+        """With close_up_view_max_m, the close-up may have left the robot at a low object's view
+        distance (2 m for one on the floor): come within reach of the goal taken."""
+        if self.config.close_up_view_max_m > 0:
+            pose = self.session.pose()
+            centre = result.goal.aabb_center
+            if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > self.config.close_up_then_within_m:
+                visit["approach_final"] = self._approach(centre, deadline)
         return result
 
     def _close_up(self, found: FineResult, visit: dict, encoded, deadline: float) -> tuple[FineResult, bool]:
-        """Approach one possible goal and re-score it from close by: (the goal, refined by the
-        close-up when it lifted one, and whether it did)."""
-        visit["approach"] = self._approach(found.goal.aabb_center, deadline)
+        """Approach one possible goal (to where the camera sees it, with close_up_view_max_m) and
+        re-score it from close by: (the goal, refined by the close-up when it lifted one, and
+        whether the close-up confirms it: a mask on it above tau and the close_confirm bar)."""
+        cfg = self.config
+        view_m = None
+        if cfg.close_up_view_max_m > 0:
+            view_m = min(self._view_distance(float(found.goal.aabb_center[2])), cfg.close_up_view_max_m)
+        visit["approach"] = self._approach(found.goal.aabb_center, deadline, view_m)
         frame = self.session.wait_for_fresh_frame(deadline)
         close = None if frame is None else self.fine.verify_near(self._falh_frame(frame), encoded, found.goal.aabb_center,
-                                                                  self.config.same_goal_m)
+                                                                  cfg.same_goal_m)
         visit["close_score"] = round(close.score, 4) if close is not None and close.accepted else None
         if close is None or not close.accepted:
             return found, False
-        return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident), True
+        bar = cfg.close_confirm_text if encoded.query.is_text else cfg.close_confirm_image
+        return FineResult(True, None, found.score, close.path, close.mask, close.goal, found.confident), close.score >= bar
+
+    def _confident_confirmed(self, possible: list, sure: FineResult, encoded, deadline: float) -> bool:
+        """confident_close_check: look at the confident goal from close by. Confirmed: it stays
+        confident (refined by the close-up); not: it stays a possible goal, no longer confident."""
+        i = next(k for k, (found, _) in enumerate(possible) if found is sure)
+        visit = possible[i][1]
+        result, confirmed = self._close_up(sure, visit, encoded, deadline)
+        visit["confident_check"] = confirmed
+        possible[i] = (result if confirmed else dataclasses.replace(sure, confident=False), visit)
+        return confirmed
 
     def _duel(self, possible: list, keys: list[float], order: list[int], encoded, deadline: float):
         """The runners-up within close_duel_margin of the best key, on other objects, approached
-        in turn; the first whose close-up confirms it (marked "chosen"), else None."""
+        in turn; the first whose close-up confirms it (marked "chosen") and its visit, else None."""
         cfg = self.config
         best_found, best_visit = possible[order[0]]
         tried = [np.asarray(best_found.goal.aabb_center, dtype=float)]
@@ -836,7 +889,7 @@ class EpisodeRunner:
             result, confirmed = self._close_up(found, visit, encoded, deadline)
             if confirmed:
                 visit["chosen"] = True
-                return result
+                return result, visit
         return None
 
     def _check_object(self, cand, encoded, visit: dict, end: float) -> tuple[FineResult | None, bool]:

@@ -385,6 +385,76 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
         RunnerConfig(close_duel_margin=-0.1)
 
 
+def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_the_bar():
+    """close_up_view_max_m: the close-up approach stands at the goal height's view distance
+    (capped), a close-up confirms only at close_confirm_* or above, and the goal taken is then
+    approached when the robot stands farther than close_up_then_within_m from it.
+    confident_close_check: a confident goal whose close-up does not confirm it is no longer
+    confident, and one that does stays so, refined by the close-up."""
+    from types import SimpleNamespace
+
+    from falh.fine_search import FineResult
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    def fine(score, xyz, confident=False):
+        return FineResult(True, None, score, "prompt-free", None, SimpleNamespace(aabb_center=np.array(xyz, dtype=float)),
+                          confident)
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    robot = SimpleNamespace(x=0.0, y=0.0)
+    runner.session = SimpleNamespace(sim_time=0.0, wait_for_fresh_frame=lambda deadline: "frame",
+                                     pose=lambda: SimpleNamespace(x=robot.x, y=robot.y, yaw=0.0))
+    runner._falh_frame = lambda frame: frame
+    runner._view_distance = lambda z: 2.0 if z < 0.2 else 0.9  # a floor object needs 2 m
+    approaches: list = []
+
+    def approach(xyz, deadline, view_distance_m=None):
+        approaches.append((float(xyz[0]), view_distance_m))
+        return "reached"
+
+    runner._approach = approach
+    close_score = {"score": 0.2}
+    runner.fine = SimpleNamespace(verify_near=lambda frame, encoded, xyz, radius: fine(close_score["score"], [xyz[0], 0.1, xyz[2]]))
+    text = SimpleNamespace(query=SimpleNamespace(is_text=True))
+    image = SimpleNamespace(query=SimpleNamespace(is_text=False))
+
+    runner.config = RunnerConfig()  # off: the rings, any mask above tau confirms
+    assert runner._close_up(fine(0.3, [3, 0, 0.05]), {}, text, 100.0)[1] and approaches == [(3.0, None)]
+    runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7)
+    approaches.clear()
+    visit: dict = {}
+    result, confirmed = runner._close_up(fine(0.3, [3, 0, 0.05]), visit, text, 100.0)
+    assert approaches == [(3.0, 1.8)] and not confirmed and visit["close_score"] == 0.2  # capped; below the bar
+    assert result.goal.aabb_center[1] == 0.1  # refined by the close-up all the same
+    close_score["score"] = 0.5
+    assert runner._close_up(fine(0.3, [3, 0, 0.8]), {}, text, 100.0)[1] and approaches[-1] == (3.0, 0.9)
+    assert not runner._close_up(fine(0.3, [3, 0, 0.8]), {}, image, 100.0)[1]  # image bar 0.7
+
+    approaches.clear()
+    robot.x = 1.5  # 1.5 m from the goal: come within 1.2 m
+    visit = {}
+    assert runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0) is not None and visit["approach_final"] == "reached"
+    robot.x = 2.5
+    visit = {}
+    runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0)
+    assert "approach_final" not in visit and approaches == [(3.0, None)]
+
+    sure = fine(0.5, [3, 0, 0.8], confident=True)
+    possible = [(fine(0.2, [5, 0, 0.8]), {}), (sure, {})]
+    close_score["score"] = 0.2
+    assert not runner._confident_confirmed(possible, sure, text, 100.0)
+    assert not possible[1][0].confident and possible[1][1]["confident_check"] is False and possible[0][0].score == 0.2
+    sure = fine(0.5, [3, 0, 0.8], confident=True)
+    possible[1] = (sure, {})
+    close_score["score"] = 0.4
+    assert runner._confident_confirmed(possible, sure, text, 100.0)
+    assert possible[1][0].confident and possible[1][0].goal.aabb_center[1] == 0.1
+    with pytest.raises(ScenarioError, match="close_confirm_text"):
+        RunnerConfig(close_confirm_text=1.5)
+    with pytest.raises(ScenarioError, match="close_up"):
+        RunnerConfig(close_up_view_max_m=-1.0)
+
+
 def test_scored_visits_name_the_object_under_each_goal():
     from types import SimpleNamespace
 
