@@ -179,12 +179,13 @@ class RunnerConfig:
     close_duel_max: int = 2
     close_duel_min_time_s: float = 30.0
     # Close-ups from where the camera sees the object. The camera stands 1.15 m high, pitched 12
-    # degrees down, so from the approach rings (0.45 m and out) a low object lies below the image:
-    # over the stored records (sessions 26-34) the chosen goal's close-up lifted a mask on it for
-    # 1 of 90 goals below 0.2 m, for half of those at 0.2-0.6 m and for 95 % of the on-target
-    # goals at 0.6-1.0 m. > 0: a close-up stands at the view distance for the goal's height
-    # (_view_distance), at most this far, and the goal taken is then approached on the rings when
-    # the robot stands farther than close_up_then_within_m from it. 0 = off: close-ups from the rings.
+    # degrees down, so from the approach rings (0.45 m and out) a low object lies below the image
+    # and a high one above it: over the stored records (sessions 26-34) the chosen goal's close-up
+    # lifted a mask on it for 1 of 90 goals below 0.2 m, for half of those at 0.2-0.6 m, for 95 %
+    # of the on-target goals at 0.6-1.0 m and for 13 % of those above 1.0 m. > 0: a close-up stands
+    # where the goal's height lies inside the image (_view_distance, _view_distance_above), at most
+    # this far, and the goal taken is then approached on the rings when the robot stands farther
+    # than close_up_then_within_m from it. 0 = off: close-ups from the rings.
     close_up_view_max_m: float = 0.0
     close_up_then_within_m: float = 1.2
     # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
@@ -846,7 +847,8 @@ class EpisodeRunner:
         cfg = self.config
         view_m = None
         if cfg.close_up_view_max_m > 0:
-            view_m = min(self._view_distance(float(found.goal.aabb_center[2])), cfg.close_up_view_max_m)
+            z = float(found.goal.aabb_center[2])
+            view_m = min(max(self._view_distance(z), self._view_distance_above(z)), cfg.close_up_view_max_m)
         visit["approach"] = self._approach(found.goal.aabb_center, deadline, view_m)
         frame = self.session.wait_for_fresh_frame(deadline)
         close = None if frame is None else self.fine.verify_near(self._falh_frame(frame), encoded, found.goal.aabb_center,
@@ -1050,6 +1052,25 @@ class EpisodeRunner:
         pose = self.session.pose()
         self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
         return outcome
+
+    def _view_distance_above(self, z: float) -> float:
+        """_view_distance's counterpart for an object above the camera: how far away it leaves the
+        image's upper edge (the camera's 12 degree pitch leaves ~9 degrees above its horizon, so a
+        bottle on a 1.3 m shelf leaves the image closer than ~2 m). 0 when nothing limits it."""
+        frame = self.session.latest_frame
+        if frame is None:
+            return 0.0
+        T = frame.T_world_cam_est
+        axis = T[:3, 2]
+        pitch_down = math.atan2(-axis[2], math.hypot(axis[0], axis[1]))
+        half_fov = math.atan((frame.depth.shape[0] / 2) / frame.K[1, 1])
+        highest = half_fov - pitch_down - math.radians(self.config.view_margin_deg)
+        rise = z - float(T[2, 3])
+        if rise <= 0:
+            return 0.0
+        if highest <= 0:
+            return math.inf  # the camera never sees above its own height: stand as far as allowed
+        return rise / math.tan(highest)
 
     def _approach_on_grid(self, gx: float, gy: float, deadline: float, squeeze: bool,
                           view_distance_m: float | None = None) -> tuple[str, str]:

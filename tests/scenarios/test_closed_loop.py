@@ -406,6 +406,7 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
                                      pose=lambda: SimpleNamespace(x=robot.x, y=robot.y, yaw=0.0))
     runner._falh_frame = lambda frame: frame
     runner._view_distance = lambda z: 2.0 if z < 0.2 else 0.9  # a floor object needs 2 m
+    runner._view_distance_above = lambda z: 1.5 if z > 1.3 else 0.0  # and a shelf's top 1.5 m
     approaches: list = []
 
     def approach(xyz, deadline, view_distance_m=None):
@@ -429,6 +430,8 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     close_score["score"] = 0.5
     assert runner._close_up(fine(0.3, [3, 0, 0.8]), {}, text, 100.0)[1] and approaches[-1] == (3.0, 0.9)
     assert not runner._close_up(fine(0.3, [3, 0, 0.8]), {}, image, 100.0)[1]  # image bar 0.7
+    runner._close_up(fine(0.3, [3, 0, 1.4]), {}, text, 100.0)
+    assert approaches[-1] == (3.0, 1.5)
 
     approaches.clear()
     robot.x = 1.5  # 1.5 m from the goal: come within 1.2 m
@@ -453,6 +456,28 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
         RunnerConfig(close_confirm_text=1.5)
     with pytest.raises(ScenarioError, match="close_up"):
         RunnerConfig(close_up_view_max_m=-1.0)
+
+
+def test_view_distances_keep_a_low_and_a_high_object_inside_the_image():
+    """The camera 1.15 m high, pitched 12 degrees down, 21 degrees half field of view, 5 degree
+    margin: a floor object needs ~2.1 m, a bottle on a 1.36 m shelf ~3 m, a 0.9 m one none."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    pitch, half_fov, h = math.radians(12.0), math.radians(21.0), 240
+    T = np.eye(4)
+    T[:3, 2] = [math.cos(pitch), 0.0, -math.sin(pitch)]
+    T[2, 3] = 1.15
+    K = np.diag([1.0, (h / 2) / math.tan(half_fov), 1.0])
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig()
+    runner.session = SimpleNamespace(latest_frame=SimpleNamespace(T_world_cam_est=T, K=K, depth=np.zeros((h, 320))))
+    assert runner._view_distance(0.05) == pytest.approx(1.10 / math.tan(math.radians(28.0)))
+    assert runner._view_distance_above(1.36) == pytest.approx(0.21 / math.tan(math.radians(4.0)))
+    assert runner._view_distance_above(0.9) == 0.0
+    T[:3, 2] = [math.cos(0.5), 0.0, -math.sin(0.5)]  # pitched 29 degrees down: nothing above is seen
+    assert runner._view_distance_above(1.36) == math.inf
 
 
 def test_scored_visits_name_the_object_under_each_goal():
