@@ -165,11 +165,12 @@ class RunnerConfig:
     verify_margin: float = 0.12
     verify_sweep_deg: tuple[float, ...] = (0.0, -25.0, 25.0)
     view_margin_deg: float = 5.0  # the object stands this far above the image's lower edge
-    # A close-up that lifts no mask on the chosen goal (none above tau within same_goal_m) is
-    # evidence against it. Then the next possible goals on other objects whose key lies within
-    # close_duel_margin of the chosen one's are approached in turn, best first, at most
-    # close_duel_max of them and only while close_duel_min_time_s of the query are left. The
-    # first that a close-up confirms becomes the goal; when none does, the robot goes back to
+    # A close-up that does not confirm the chosen goal (no mask above tau within same_goal_m, or
+    # one below close_confirm_*) is evidence against it. Then the next possible goals on other
+    # objects whose key lies within close_duel_margin of the chosen one's are approached in turn,
+    # best first, at most close_duel_max of them and only while close_duel_min_time_s of the
+    # query are left. The first that a close-up confirms becomes the goal; when none does, the
+    # one whose close-up scored best, if it beat the chosen one's, else the robot goes back to
     # the chosen one. Confident goals are never duelled. 0 = off. Why: over the stored records
     # (sessions 26-33) the chosen goal's close-up was accepted for 60 % of the goals on the
     # target and 38 % of those off it; on the tuning suites' records, of the goals passed over
@@ -812,7 +813,7 @@ class EpisodeRunner:
         candidate visited: the first view above tau is often a distractor), approached, then
         re-checked from close by for a goal lifted from a nearer, larger view. Close-up scores
         only refine the goal: on our renders they ran lower for true and false matches alike,
-        so they do not re-rank. A close-up that lifts nothing on the goal can start a duel with
+        so they do not re-rank. A close-up that does not confirm the goal can start a duel with
         the runners-up (close_duel_margin). The visit of the goal returned is marked "chosen"."""
         if not possible:
             return None
@@ -871,11 +872,16 @@ class EpisodeRunner:
 
     def _duel(self, possible: list, keys: list[float], order: list[int], encoded, deadline: float):
         """The runners-up within close_duel_margin of the best key, on other objects, approached
-        in turn; the first whose close-up confirms it (marked "chosen") and its visit, else None."""
+        in turn; the first whose close-up confirms it (marked "chosen") and its visit. When none
+        does, the one whose close-up scored best, if that beat the chosen goal's close-up (a
+        close-up that lifted nothing scores below any): two close-ups are views alike, where a
+        close-up and a far view are not. Else None."""
         cfg = self.config
         best_found, best_visit = possible[order[0]]
         tried = [np.asarray(best_found.goal.aabb_center, dtype=float)]
         best_visit["duels"] = 0
+        bar = best_visit.get("close_score")
+        better, last = None, None  # (result, visit) of the best close-up so far; the last visit tried
         for i in order[1:]:
             if keys[order[0]] - keys[i] > cfg.close_duel_margin or best_visit["duels"] >= cfg.close_duel_max:
                 break
@@ -889,10 +895,20 @@ class EpisodeRunner:
             best_visit["duels"] += 1
             visit["duel"] = best_visit["duels"]
             result, confirmed = self._close_up(found, visit, encoded, deadline)
+            last = visit
             if confirmed:
                 visit["chosen"] = True
                 return result, visit
-        return None
+            score = visit.get("close_score")
+            if score is not None and (bar is None or score > bar):
+                bar, better = score, (result, visit)
+        if better is None:
+            return None
+        result, visit = better
+        if visit is not last:  # the robot stands at a later runner-up's close-up: back to this one
+            visit["approach_again"] = self._approach(result.goal.aabb_center, deadline)
+        visit["chosen"] = True
+        return result, visit
 
     def _check_object(self, cand, encoded, visit: dict, end: float) -> tuple[FineResult | None, bool]:
         """Go and look at the object the memory places at the candidate: approach its point, then

@@ -381,6 +381,20 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
     assert choose(0.5, sure, [0.40, 0.39]) is sure[0][0] and approached == [(0.0, 0.0)]
     runner.session.sim_time = 80.0  # 20 s left: no time for a duel
     assert choose(0.5, [(g, {}) for g in (lamp, box)], [0.40, 0.39]) is lamp and approached == [(0.0, 0.0)]
+    scores = {(3.0, 0.0): 0.25, (5.0, 0.0): 0.28}  # below any bar: the box's close-up scored best
+
+    def scored_close_up(found, visit, encoded, deadline):
+        visit["close_score"] = scores.get(tuple(float(v) for v in found.goal.aabb_center[:2]))
+        return close_up(found, visit, encoded, deadline)[0], False
+
+    runner._close_up = scored_close_up
+    runner.session.sim_time = 0.0
+    possible = [(g, {}) for g in (lamp, clock, box)]
+    assert choose(0.02, possible, [0.40, 0.39, 0.385]) is box and approached == [(0.0, 0.0), (3.0, 0.0), (5.0, 0.0)]
+    assert possible[2][1]["chosen"] and "approach_again" not in possible[2][1]  # it stands there already
+    possible = [(g, {}) for g in (lamp, box, clock)]
+    assert choose(0.02, possible, [0.40, 0.39, 0.385]) is box  # the clock came last: back to the box
+    assert approached[-1] == ("back", 5.0, 0.0) and possible[1][1]["approach_again"] == "reached"
     with pytest.raises(ScenarioError, match="close_duel"):
         RunnerConfig(close_duel_margin=-0.1)
 
