@@ -169,13 +169,14 @@ class RunnerConfig:
     # one below close_confirm_*) is evidence against it. Then the next possible goals on other
     # objects whose key lies within close_duel_margin of the chosen one's are approached in turn,
     # best first, at most close_duel_max of them and only while close_duel_min_time_s of the
-    # query are left. The first that a close-up confirms becomes the goal; when none does, the
-    # one whose close-up scored best, if it beat the chosen one's, else the robot goes back to
-    # the chosen one. Confident goals are never duelled. 0 = off. Why: over the stored records
-    # (sessions 26-33) the chosen goal's close-up was accepted for 60 % of the goals on the
-    # target and 38 % of those off it; on the tuning suites' records, of the goals passed over
-    # for one whose close-up failed, 12 of 33 lay within 0.02 of the chosen key, against 2 of 34
-    # distractors behind a right choice. tuning-b, session 34: +2 -0 (docs/scenarios.md).
+    # query are left. The first that a close-up confirms becomes the goal. When none does and
+    # the chosen goal's close-up lifted nothing, the runner-up whose close-up scored best; else
+    # the robot goes back to the chosen one. Confident goals are never duelled. 0 = off. Why:
+    # over the stored records (sessions 26-33) the chosen goal's close-up was accepted for 60 %
+    # of the goals on the target and 38 % of those off it; on the tuning suites' records, of the
+    # goals passed over for one whose close-up failed, 12 of 33 lay within 0.02 of the chosen
+    # key, against 2 of 34 distractors behind a right choice. tuning-b, session 34: +2 -0
+    # (docs/scenarios.md).
     close_duel_margin: float = 0.0
     close_duel_max: int = 2
     close_duel_min_time_s: float = 30.0
@@ -873,14 +874,15 @@ class EpisodeRunner:
     def _duel(self, possible: list, keys: list[float], order: list[int], encoded, deadline: float):
         """The runners-up within close_duel_margin of the best key, on other objects, approached
         in turn; the first whose close-up confirms it (marked "chosen") and its visit. When none
-        does, the one whose close-up scored best, if that beat the chosen goal's close-up (a
-        close-up that lifted nothing scores below any): two close-ups are views alike, where a
-        close-up and a far view are not. Else None."""
+        does and the chosen goal's close-up lifted nothing on it, the runner-up whose close-up
+        lifted the best mask on its own goal. Else None. (Between two close-ups that both lifted
+        a mask below the bar, the scores differ by noise: 0.193 against 0.186 on tuning-b/406.)"""
         cfg = self.config
         best_found, best_visit = possible[order[0]]
         tried = [np.asarray(best_found.goal.aabb_center, dtype=float)]
         best_visit["duels"] = 0
-        bar = best_visit.get("close_score")
+        lifted_nothing = best_visit.get("close_score") is None
+        bar = None
         better, last = None, None  # (result, visit) of the best close-up so far; the last visit tried
         for i in order[1:]:
             if keys[order[0]] - keys[i] > cfg.close_duel_margin or best_visit["duels"] >= cfg.close_duel_max:
@@ -900,7 +902,7 @@ class EpisodeRunner:
                 visit["chosen"] = True
                 return result, visit
             score = visit.get("close_score")
-            if score is not None and (bar is None or score > bar):
+            if lifted_nothing and score is not None and (bar is None or score > bar):
                 bar, better = score, (result, visit)
         if better is None:
             return None

@@ -395,6 +395,9 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
     possible = [(g, {}) for g in (lamp, box, clock)]
     assert choose(0.02, possible, [0.40, 0.39, 0.385]) is box  # the clock came last: back to the box
     assert approached[-1] == ("back", 5.0, 0.0) and possible[1][1]["approach_again"] == "reached"
+    scores[(0.0, 0.0)] = 0.2  # the lamp's close-up lifted a mask on it: it is kept
+    possible = [(g, {}) for g in (lamp, clock, box)]
+    assert choose(0.02, possible, [0.40, 0.39, 0.385]) is lamp and approached[-1] == ("back", 0.0, 0.0)
     with pytest.raises(ScenarioError, match="close_duel"):
         RunnerConfig(close_duel_margin=-0.1)
 
