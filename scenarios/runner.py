@@ -232,6 +232,23 @@ class RunnerConfig:
                 raise ScenarioError(f"runner.{name}: must be in [-1, 1] (a cosine), got {getattr(self, name)}")
 
 
+# Named runner configs for `eval` / `run --runner-preset`: a screen that anyone can repeat
+# without editing the defaults. "verified-close-ups": close-ups from where the camera sees the
+# goal, confirmed only above a score bar, checked before a confident stop, and duels with the
+# runners-up within 0.1 (docs/scenarios.md, session 35).
+RUNNER_PRESETS = {
+    "default": RunnerConfig,
+    "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
+                                               confident_close_check=True, close_duel_margin=0.1),
+}
+
+
+def runner_preset(name: str) -> RunnerConfig:
+    if name not in RUNNER_PRESETS:
+        raise ScenarioError(f"unknown runner preset {name!r}; valid: {sorted(RUNNER_PRESETS)}")
+    return RUNNER_PRESETS[name]()
+
+
 @dataclass
 class EpisodeResult:
     records: list[dict]

@@ -8,6 +8,7 @@ from scenarios.commands._args import non_negative_int
 from scenarios.commands._progress import reporter
 from scenarios.evaluate import evaluate, markdown_table, resolve_suite
 from scenarios.errors import ScenarioError
+from scenarios.runner import runner_preset
 
 NAME = "eval"
 HELP = "evaluate a suite (static, dynamic, tuning, tuning-b, or a folder of scenario files)"
@@ -21,6 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--resume", action="store_true", help="keep finished episodes in the results folder and run the rest")
     p.add_argument("--rrd-dir", help="write one Rerun recording per episode into this folder")
     p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
+    p.add_argument("--runner-preset", metavar="NAME", default="default",
+                   help="closed-loop runner config by name (default, verified-close-ups)")
     p.add_argument("--json", action="store_true")
 
 
@@ -31,7 +34,9 @@ def run(args: argparse.Namespace) -> dict:
     out = Path(args.out) if args.out else Path("falh-results") / Path(args.suite.rstrip("/")).name
     result = evaluate(files, out, workers=args.workers, resume=args.resume, progress=reporter(args),
                       rrd_dir=Path(args.rrd_dir) if args.rrd_dir else None, ray_address=args.ray,
-                      falh_preset=args.falh_preset)
+                      falh_preset=args.falh_preset,
+                      runner_config=runner_preset(args.runner_preset))
+    result.summary["runner_preset"] = args.runner_preset
     if not args.json:
         print(markdown_table(result.summary, result.records))
     return result.summary

@@ -475,6 +475,16 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
         RunnerConfig(close_up_view_max_m=-1.0)
 
 
+def test_runner_presets_are_named_configs():
+    from scenarios.runner import RunnerConfig, runner_preset
+
+    assert runner_preset("default") == RunnerConfig()
+    verified = runner_preset("verified-close-ups")
+    assert verified.confident_close_check and verified.close_up_view_max_m > 0 and verified.close_duel_margin > 0
+    with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
+        runner_preset("fast")
+
+
 def test_view_distances_keep_a_low_and_a_high_object_inside_the_image():
     """The camera 1.15 m high, pitched 12 degrees down, 21 degrees half field of view, 5 degree
     margin: a floor object needs ~2.1 m, a bottle on a 1.36 m shelf ~3 m, a 0.9 m one none."""
