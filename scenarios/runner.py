@@ -966,19 +966,27 @@ class EpisodeRunner:
         from the camera's own geometry (height, pitch, vertical field of view) with a margin:
         the camera stands 1.15 m high, pitched 12 degrees down, so a 0.4 m high object leaves the
         image closer than ~1.1 m."""
-        frame = self.session.latest_frame
         near = self.config.approach_attempts[0][0]
-        if frame is None:
+        camera = self._camera_angles()
+        if camera is None:
             return near
-        T = frame.T_world_cam_est
-        axis = T[:3, 2]
-        pitch_down = math.atan2(-axis[2], math.hypot(axis[0], axis[1]))
-        half_fov = math.atan((frame.depth.shape[0] / 2) / frame.K[1, 1])
+        height, pitch_down, half_fov = camera
         lowest = pitch_down + half_fov - math.radians(self.config.view_margin_deg)
         if lowest <= 0:
             raise ScenarioError(f"camera looks {math.degrees(pitch_down):.0f} degrees down with a "
                                 f"{math.degrees(2 * half_fov):.0f} degree field of view: it cannot see below itself")
-        return max(near, (float(T[2, 3]) - z) / math.tan(lowest))
+        return max(near, (height - z) / math.tan(lowest))
+
+    def _camera_angles(self) -> tuple[float, float, float] | None:
+        """(height, pitch below the horizon, half vertical field of view) of the camera at the
+        latest frame's estimated pose; None before the first frame."""
+        frame = self.session.latest_frame
+        if frame is None:
+            return None
+        T = frame.T_world_cam_est
+        axis = T[:3, 2]
+        return (float(T[2, 3]), math.atan2(-axis[2], math.hypot(axis[0], axis[1])),
+                math.atan((frame.depth.shape[0] / 2) / frame.K[1, 1]))
 
     def _falh_frame(self, frame) -> RGBDFrame:
         """One FALH frame per camera frame: the memory thread and fine search then hand the
@@ -1092,15 +1100,12 @@ class EpisodeRunner:
         """_view_distance's counterpart for an object above the camera: how far away it leaves the
         image's upper edge (the camera's 12 degree pitch leaves ~9 degrees above its horizon, so a
         bottle on a 1.3 m shelf leaves the image closer than ~2 m). 0 when nothing limits it."""
-        frame = self.session.latest_frame
-        if frame is None:
+        camera = self._camera_angles()
+        if camera is None:
             return 0.0
-        T = frame.T_world_cam_est
-        axis = T[:3, 2]
-        pitch_down = math.atan2(-axis[2], math.hypot(axis[0], axis[1]))
-        half_fov = math.atan((frame.depth.shape[0] / 2) / frame.K[1, 1])
+        height, pitch_down, half_fov = camera
         highest = half_fov - pitch_down - math.radians(self.config.view_margin_deg)
-        rise = z - float(T[2, 3])
+        rise = z - height
         if rise <= 0:
             return 0.0
         if highest <= 0:
