@@ -8,7 +8,7 @@ from scenarios.commands._args import non_negative_int
 from scenarios.commands._progress import reporter
 from scenarios.evaluate import evaluate, markdown_table, resolve_suite
 from scenarios.errors import ScenarioError
-from scenarios.runner import runner_preset
+from scenarios.runner import RUNNER_PRESETS, runner_preset
 
 NAME = "eval"
 HELP = "evaluate a suite (static, dynamic, tuning, tuning-b, or a folder of scenario files)"
@@ -23,7 +23,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rrd-dir", help="write one Rerun recording per episode into this folder")
     p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
     p.add_argument("--runner-preset", metavar="NAME", default="default",
-                   help="closed-loop runner config by name (default, verified-close-ups)")
+                   help=f"closed-loop runner config by name ({', '.join(sorted(RUNNER_PRESETS))})")
     p.add_argument("--json", action="store_true")
 
 

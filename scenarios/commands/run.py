@@ -6,7 +6,7 @@ from pathlib import Path
 
 from scenarios.commands._progress import reporter
 from scenarios.evaluate import evaluate, markdown_table
-from scenarios.runner import runner_preset
+from scenarios.runner import RUNNER_PRESETS, runner_preset
 
 NAME = "run"
 HELP = "run one scenario file end to end (closed loop) and score it"
@@ -18,7 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="falh-results", help="folder for queries.jsonl, summary.json, summary.md")
     p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
     p.add_argument("--runner-preset", metavar="NAME", default="default",
-                   help="closed-loop runner config by name (default, verified-close-ups)")
+                   help=f"closed-loop runner config by name ({', '.join(sorted(RUNNER_PRESETS))})")
     p.add_argument("--json", action="store_true")
 
 
