@@ -235,7 +235,8 @@ class RunnerConfig:
 # Named runner configs for `eval` / `run --runner-preset`: a screen that anyone can repeat
 # without editing the defaults. "verified-close-ups": close-ups from where the camera sees the
 # goal, confirmed only above a score bar, checked before a confident stop, and duels with the
-# runners-up within 0.1 (docs/scenarios.md, session 35).
+# runners-up within 0.1 (docs/scenarios.md, session 35). Not the default: over the four suites it
+# gained 11 queries and lost 7, with longer queries and a lower SPL (session 36).
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
