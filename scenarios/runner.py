@@ -900,7 +900,7 @@ class EpisodeRunner:
         tried = [np.asarray(best_found.goal.aabb_center, dtype=float)]
         best_visit["duels"] = 0
         lifted_nothing = best_visit.get("close_score") is None
-        bar = None
+        best_score = None
         better, last = None, None  # (result, visit) of the best close-up so far; the last visit tried
         for i in order[1:]:
             if keys[order[0]] - keys[i] > cfg.close_duel_margin or best_visit["duels"] >= cfg.close_duel_max:
@@ -920,8 +920,8 @@ class EpisodeRunner:
                 visit["chosen"] = True
                 return result, visit
             score = visit.get("close_score")
-            if lifted_nothing and score is not None and (bar is None or score > bar):
-                bar, better = score, (result, visit)
+            if lifted_nothing and score is not None and (best_score is None or score > best_score):
+                best_score, better = score, (result, visit)
         if better is None:
             return None
         result, visit = better
