@@ -154,6 +154,17 @@ class MemoryThread:
         with self._cond:
             self._raise_if_failed()
 
+    def restart_after_fork(self) -> None:
+        """In a forked copy of the owner: fork copies no thread, so start a fresh one on the same
+        memory (and a fresh lock: the old one's waiters are gone). Call it after flush(), so that no
+        frame was in flight when the process forked."""
+        if self._queue or self._busy:
+            raise FalhError("restart_after_fork: frames were still queued when the process forked; flush() first")
+        self._cond = threading.Condition()
+        if not self.synchronous and not self._closed:
+            self._thread = threading.Thread(target=self._run, name="falh-memory", daemon=True)
+            self._thread.start()
+
     def __enter__(self) -> "MemoryThread":
         return self
 

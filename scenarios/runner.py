@@ -11,8 +11,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import json
 import math
+import os
+import select
+import signal
+import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -210,11 +216,23 @@ class RunnerConfig:
     # looks at objects already lifted, and no success found its target only on such a look
     # (docs/scenarios.md, session 37). False: every look counts once.
     lifted_look_settles: bool = False
+    # Every query starts from the state the exploration (and the events after it) left: the same
+    # robot pose, map and memory, with the events scheduled before this query (earlier queries'
+    # during-query events included) applied first. Each query runs in a forked copy of the
+    # episode, so exploration runs once. Why: in the sequential protocol (the paper's, and the
+    # reported suites') each query starts where the one before ended, and any change of path
+    # reshuffles the later queries: a screen's +2 or -3 comes mostly from that (session 34: a
+    # fifth of tuning-b's outcomes moved with no change to the code). Independent queries compare
+    # each query's own outcome. Linux (fork) only, no Rerun recording.
+    independent_queries: bool = False
+    independent_query_wall_limit_s: float = 3600.0  # a forked copy that sends nothing by then is killed
 
     def __post_init__(self) -> None:
         if self.look_within_m and not 0 < self.look_from_m < self.look_within_m:
             raise ScenarioError(f"runner.look_from_m: need 0 < look_from_m < look_within_m, got {self.look_from_m} "
                                 f"and {self.look_within_m}")
+        if not self.independent_query_wall_limit_s > 0:
+            raise ScenarioError(f"runner.independent_query_wall_limit_s: need > 0, got {self.independent_query_wall_limit_s}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
         if self.view_goal_retries < 0:
@@ -253,6 +271,17 @@ RUNNER_PRESETS = {
     # A look that lifted a goal on its object settles that object (lifted_look_settles; session 37's screen).
     "settle-lifted": lambda: RunnerConfig(lifted_look_settles=True),
 }
+
+
+def _exit_when_orphaned(parent_pid: int) -> None:
+    """In a forked query copy: stop when the episode's process is gone (a killed eval)."""
+    def watch() -> None:
+        while True:
+            time.sleep(2.0)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="fork-parent-watch", daemon=True).start()
 
 
 def looks_counted(object_xyz, lifted_xyz, radius_m: float, max_looks: int, lifted_settles: bool) -> int:
@@ -310,6 +339,11 @@ class EpisodeRunner:
                  progress: Callable[[str], None] | None = None, episode_id: str | None = None):
         self.scenario = scenario
         self.config = config or RunnerConfig()
+        if self.config.independent_queries and rrd is not None:
+            raise ScenarioError(f"{scenario.source}: independent queries run in forked copies of the episode and "
+                                f"cannot write a Rerun recording; drop the recording or run the queries in sequence")
+        if self.config.independent_queries and not hasattr(os, "fork"):
+            raise ScenarioError("runner.independent_queries: needs os.fork (Linux, macOS)")
         self.rrd = rrd
         self.progress = progress or (lambda message: None)
         self.episode_id = episode_id or scenario.name
@@ -404,11 +438,71 @@ class EpisodeRunner:
             self._fire(self.scenario.events_at("after_exploration"), "after exploration")
             records = []
             for index, spec in enumerate(self.scenario.queries):
-                self._fire(self.scenario.events_at("before_query", index), f"before query {index}")
-                records.append(self._query(index, spec))
+                if self.config.independent_queries:
+                    records.append(self._query_in_fork(index, spec))
+                else:
+                    self._fire(self.scenario.events_at("before_query", index), f"before query {index}")
+                    records.append(self._query(index, spec))
                 self.progress(f"{self.episode_id} query {index + 1}/{len(self.scenario.queries)}: "
                               f"{'success' if records[-1]['success'] else 'failure'}")
         return EpisodeResult(records, exploration, time.perf_counter() - wall0)
+
+    def _query_in_fork(self, index: int, spec: QuerySpec) -> dict:
+        """independent_queries: run query `index` in a forked copy of this process, from the state
+        after exploration; the copy first applies every event scheduled before the query (earlier
+        queries' during-query events at once). The record comes back as JSON; a failure in the
+        copy is raised here with its traceback."""
+        self.thread.flush()
+        read_fd, write_fd = os.pipe()
+        parent = os.getpid()
+        pid = os.fork()
+        if pid == 0:  # the copy: never returns
+            os.close(read_fd)
+            status = 1
+            try:
+                _exit_when_orphaned(parent)
+                self.thread.restart_after_fork()
+                for j in range(index):
+                    self._fire(self.scenario.events_at("before_query", j), f"before query {j}")
+                    self._fire(self.scenario.events_at("during_query", j), f"during query {j} (independent queries: at once)")
+                self._fire(self.scenario.events_at("before_query", index), f"before query {index}")
+                payload = {"record": self._query(index, spec)}
+                status = 0
+            except BaseException as exc:  # noqa: BLE001 - sent to the parent, which raises it
+                payload = {"error": f"{type(exc).__name__}: {exc}", "traceback": traceback.format_exc(),
+                           "scenario_error": isinstance(exc, ScenarioError)}
+            try:
+                with os.fdopen(write_fd, "w", encoding="utf-8") as out:
+                    out.write(json.dumps(payload))
+            finally:
+                os._exit(status)
+        os.close(write_fd)
+        where = f"{self.scenario.source}: query {index} (independent)"
+        chunks, deadline = [], time.monotonic() + self.config.independent_query_wall_limit_s
+        with os.fdopen(read_fd, "rb") as answer:
+            while True:
+                left = deadline - time.monotonic()
+                ready, _, _ = select.select([answer], [], [], max(left, 0.0))
+                if not ready:
+                    os.kill(pid, signal.SIGKILL)
+                    os.waitpid(pid, 0)
+                    raise RuntimeError(f"{where}: no answer within {self.config.independent_query_wall_limit_s} s "
+                                       f"of wall time; the forked copy was killed")
+                chunk = os.read(answer.fileno(), 1 << 20)
+                if not chunk:
+                    break
+                chunks.append(chunk)
+        text = b"".join(chunks).decode("utf-8")
+        _, wait_status = os.waitpid(pid, 0)
+        if not text:
+            raise RuntimeError(f"{where}: the forked copy exited with status {os.waitstatus_to_exitcode(wait_status)} "
+                               f"and sent nothing")
+        payload = json.loads(text)
+        if "error" in payload:
+            if payload["scenario_error"]:
+                raise ScenarioError(payload["error"])
+            raise RuntimeError(f"{where} failed in its forked copy: {payload['error']}\n{payload['traceback']}")
+        return payload["record"]
 
     # ---- phases ------------------------------------------------------------------------------
     def _explore(self) -> dict:

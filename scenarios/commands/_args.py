@@ -47,3 +47,27 @@ def seed_ranges(text: str) -> tuple[int, ...]:
             raise argparse.ArgumentTypeError(f"seed range {part.strip()!r} runs backwards")
         seeds.extend(range(first, last + 1))
     return tuple(seeds)
+
+
+def add_runner_arguments(p: argparse.ArgumentParser) -> None:
+    """The closed-loop runner's options that `run` and `eval` share."""
+    from scenarios.runner import RUNNER_PRESETS
+
+    p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
+    p.add_argument("--runner-preset", metavar="NAME", default="default",
+                   help=f"closed-loop runner config by name ({', '.join(sorted(RUNNER_PRESETS))})")
+    p.add_argument("--independent-queries", action="store_true",
+                   help="start every query from the state after exploration, not where the last one ended "
+                        "(a screening protocol; the reported suites run in sequence)")
+
+
+def runner_config_from(args: argparse.Namespace):
+    """The RunnerConfig that add_runner_arguments' options name; the summary says which it was."""
+    import dataclasses
+
+    from scenarios.runner import runner_preset
+
+    config = runner_preset(args.runner_preset)
+    if args.independent_queries:
+        config = dataclasses.replace(config, independent_queries=True)
+    return config

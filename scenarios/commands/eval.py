@@ -4,11 +4,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from scenarios.commands._args import non_negative_int
+from scenarios.commands._args import add_runner_arguments, non_negative_int, runner_config_from
 from scenarios.commands._progress import reporter
 from scenarios.evaluate import evaluate, markdown_table, resolve_suite
 from scenarios.errors import ScenarioError
-from scenarios.runner import RUNNER_PRESETS, runner_preset
 
 NAME = "eval"
 HELP = "evaluate a suite (static, dynamic, tuning, tuning-b, or a folder of scenario files)"
@@ -21,9 +20,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, help="results folder (default falh-results/<suite>)")
     p.add_argument("--resume", action="store_true", help="keep finished episodes in the results folder and run the rest")
     p.add_argument("--rrd-dir", help="write one Rerun recording per episode into this folder")
-    p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
-    p.add_argument("--runner-preset", metavar="NAME", default="default",
-                   help=f"closed-loop runner config by name ({', '.join(sorted(RUNNER_PRESETS))})")
+    add_runner_arguments(p)
     p.add_argument("--json", action="store_true")
 
 
@@ -35,8 +32,10 @@ def run(args: argparse.Namespace) -> dict:
     result = evaluate(files, out, workers=args.workers, resume=args.resume, progress=reporter(args),
                       rrd_dir=Path(args.rrd_dir) if args.rrd_dir else None, ray_address=args.ray,
                       falh_preset=args.falh_preset,
-                      runner_config=runner_preset(args.runner_preset))
+                      runner_config=runner_config_from(args))
     result.summary["runner_preset"] = args.runner_preset
+    if args.independent_queries:
+        result.summary["independent_queries"] = True
     if not args.json:
         print(markdown_table(result.summary, result.records))
     return result.summary

@@ -4,9 +4,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from scenarios.commands._args import add_runner_arguments, runner_config_from
 from scenarios.commands._progress import reporter
 from scenarios.evaluate import evaluate, markdown_table
-from scenarios.runner import RUNNER_PRESETS, runner_preset
 
 NAME = "run"
 HELP = "run one scenario file end to end (closed loop) and score it"
@@ -16,9 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("file", help="scenario YAML (see docs/scenarios.md)")
     p.add_argument("--rrd", help="write a Rerun recording of the episode here")
     p.add_argument("--out", default="falh-results", help="folder for queries.jsonl, summary.json, summary.md")
-    p.add_argument("--falh-preset", metavar="NAME", help="FALH config preset for every scenario, replacing their own (e.g. retain)")
-    p.add_argument("--runner-preset", metavar="NAME", default="default",
-                   help=f"closed-loop runner config by name ({', '.join(sorted(RUNNER_PRESETS))})")
+    add_runner_arguments(p)
     p.add_argument("--json", action="store_true")
 
 
@@ -26,8 +24,10 @@ def run(args: argparse.Namespace) -> dict:
     path = Path(args.file)
     result = evaluate([path], Path(args.out), workers=1, progress=reporter(args),
                       single_rrd=Path(args.rrd) if args.rrd else None, falh_preset=args.falh_preset,
-                      runner_config=runner_preset(args.runner_preset))
+                      runner_config=runner_config_from(args))
     result.summary["runner_preset"] = args.runner_preset
+    if args.independent_queries:
+        result.summary["independent_queries"] = True
     if not args.json:
         print(markdown_table(result.summary, result.records))
     return result.summary

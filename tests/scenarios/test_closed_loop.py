@@ -152,6 +152,42 @@ def test_ray_backend_gives_the_local_results(tmp_path):
     assert _results(files, tmp_path / "ray", ray_address="local") == _results(files, tmp_path / "local", workers=1)
 
 
+def test_independent_queries_start_from_the_explored_state(tmp_path):
+    """Each query runs in a forked copy of the explored episode: the first query is the
+    sequential run's own, the second starts where the first did, with the events scheduled before
+    it applied (the first query's during-query move at once); a failure in a copy reaches the caller."""
+    import dataclasses
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    spec = dict(TINY, queries=[dict(TINY["queries"][0], time_limit_s=15.0),
+                               {"text": "can", "target": {"category": "can"}, "time_limit_s": 15.0}],
+                events=TINY["events"] + [{"action": "move", "at": "during_query", "query": 0, "after_s": 2.0,
+                                          "object": "can_01", "seed": 3}])
+    scenario = parse_scenario(spec)
+    sequential = EpisodeRunner(scenario, RunnerConfig()).run().records
+    independent = EpisodeRunner(scenario, RunnerConfig(independent_queries=True)).run().records
+    def result(record):
+        return {k: v for k, v in json.loads(json.dumps(record)).items() if k != "perception_fps"}  # wall-clock speed
+
+    assert result(independent[0]) == result(sequential[0])
+    # Where exploration left the robot (the move before query 1 settles the world for a moment).
+    assert independent[1]["start_xy"] == pytest.approx(independent[0]["start_xy"], abs=0.05)
+    assert math.dist(sequential[1]["start_xy"], independent[0]["start_xy"]) > 0.2
+    assert independent[1]["relocated"] is True  # the can moved during query 0, before query 1 began
+
+    with pytest.raises(ScenarioError, match="Rerun recording"):
+        EpisodeRunner(scenario, RunnerConfig(independent_queries=True), rrd=tmp_path / "x.rrd")
+
+    class Failing(EpisodeRunner):
+        def _query(self, index, spec):
+            raise ValueError("the query broke")
+
+    one = dataclasses.replace(scenario, queries=scenario.queries[:1])
+    with pytest.raises(RuntimeError, match="query 0 .independent. failed in its forked copy: ValueError: the query broke"):
+        Failing(one, RunnerConfig(independent_queries=True)).run()
+
+
 def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
     from scenarios.errors import ScenarioError
 
