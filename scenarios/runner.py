@@ -207,15 +207,6 @@ class RunnerConfig:
     # Why: every confident stop on a distractor in the dynamic suite's records had a close-up
     # that lifted nothing on it or scored 0.17.
     confident_close_check: bool = False
-    # A look that lifted a possible goal on the candidate's object (within the localizer's
-    # look_radius_m of its memory point) counts as all of localizer.max_looks_per_object looks:
-    # the object has been seen and scored, and a second look from another cell mostly scores the
-    # same object again. A look that lifted nothing there still counts once, so the second look
-    # that often finds an object the first one missed is kept. Why: over the four suites' records
-    # at the defaults, 72 visits of failed queries (34 of them capped at 8 candidates) were second
-    # looks at objects already lifted, and no success found its target only on such a look
-    # (docs/scenarios.md, session 37). False: every look counts once.
-    lifted_look_settles: bool = False
     # Every query starts from the state the exploration (and the events after it) left: the same
     # robot pose, map and memory, with the events scheduled before this query (earlier queries'
     # during-query events included) applied first. Each query runs in a forked copy of the
@@ -268,8 +259,6 @@ RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
                                                confident_close_check=True, close_duel_margin=0.1),
-    # A look that lifted a goal on its object settles that object (lifted_look_settles; session 37's screen).
-    "settle-lifted": lambda: RunnerConfig(lifted_look_settles=True),
 }
 
 
@@ -282,16 +271,6 @@ def _exit_when_orphaned(parent_pid: int) -> None:
                 os._exit(1)
 
     threading.Thread(target=watch, name="fork-parent-watch", daemon=True).start()
-
-
-def looks_counted(object_xyz, lifted_xyz, radius_m: float, max_looks: int, lifted_settles: bool) -> int:
-    """How many of the localizer's looks one look at a candidate counts as: one, or with
-    lifted_settles all max_looks of them when the look lifted a goal within radius_m of the
-    candidate's object point (that object has been seen and scored)."""
-    if (lifted_settles and max_looks > 1 and lifted_xyz is not None
-            and float(np.linalg.norm(np.asarray(lifted_xyz, dtype=float) - np.asarray(object_xyz, dtype=float))) <= radius_m):
-        return max_looks
-    return 1
 
 
 def runner_preset(name: str) -> RunnerConfig:
@@ -817,13 +796,8 @@ class EpisodeRunner:
         found = self._look_around(encoded, deadline)
         visit["status"] = "looked"
         if cand.object_xyz is not None:
-            lifted_xyz = found.goal.aabb_center if found is not None and found.accepted else None
-            counts = looks_counted(cand.object_xyz, lifted_xyz, self.localizer.config.look_radius_m,
-                                   self.localizer.config.max_looks_per_object, self.config.lifted_look_settles)
-            if counts > 1:
-                visit["settled"] = True
-            looked.extend([cand.object_xyz] * counts)
-            self._looked_scores.extend([float(cand.score)] * counts)
+            looked.append(cand.object_xyz)
+            self._looked_scores.append(float(cand.score))
         visit["fine_score"] = None if found is None or not math.isfinite(found.score) else round(found.score, 4)
         if found is not None and found.accepted:
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]

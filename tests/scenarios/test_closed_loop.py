@@ -646,41 +646,6 @@ def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
         RunnerConfig(view_goal_retries=-1)
 
 
-def test_a_look_that_lifted_its_object_settles_it_only_with_lifted_look_settles():
-    """A look whose goal lies on the candidate's object point counts as every allowed look, so
-    the localizer drops that object; a look that lifted something elsewhere, or nothing, counts
-    once, keeping the second look that finds an object the first one missed."""
-    from types import SimpleNamespace
-
-    from falh.config import LocalizerConfig
-    from navigation.types import Pose2D
-    from scenarios.runner import EpisodeRunner, RunnerConfig, looks_counted
-
-    def check(config, lifted_at):
-        runner = EpisodeRunner.__new__(EpisodeRunner)
-        session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False), drive_to=lambda goal, deadline: ("reached", ""),
-                                  pose=lambda: Pose2D(0.0, 0.0, 0.0))
-        runner.session, runner.config, runner._looked_scores = session, config, []
-        runner.localizer = SimpleNamespace(config=LocalizerConfig(max_looks_per_object=2, look_radius_m=0.5))
-        runner._reachable_view = lambda cand, robot, visit: Pose2D(1.0, 0.0, 0.0)
-        found = None if lifted_at is None else SimpleNamespace(
-            accepted=True, score=0.4, goal=SimpleNamespace(aabb_center=np.asarray(lifted_at, dtype=float)))
-        runner._look_around = lambda encoded, deadline: found
-        cand = SimpleNamespace(object_xyz=np.array([2.0, 0.0, 0.5]), score=0.3)
-        looked, possible, visit = [], [], {}
-        assert runner._check_view(cand, Pose2D(0, 0, 0), None, visit, 10.0, 20.0, looked, [], possible) == "done"
-        return len(looked), len(runner._looked_scores), visit.get("settled", False)
-
-    on_object, elsewhere = [2.1, 0.2, 0.45], [3.5, 1.0, 0.5]
-    assert check(RunnerConfig(lifted_look_settles=True), on_object) == (2, 2, True)
-    assert check(RunnerConfig(lifted_look_settles=True), elsewhere) == (1, 1, False)
-    assert check(RunnerConfig(lifted_look_settles=True), None) == (1, 1, False)
-    assert check(RunnerConfig(), on_object) == (1, 1, False)  # off by default: every look counts once
-    assert looks_counted([0, 0, 0], [0.1, 0, 0], 0.5, max_looks=0, lifted_settles=True) == 1  # no look limit
-    from scenarios.runner import runner_preset
-    assert runner_preset("settle-lifted").lifted_look_settles
-
-
 def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(monkeypatch):
     """approach_squeeze_margin_m: the navigator squeezes only when asked, and an approach that the
     plain inflation leaves unfinished runs again on the squeeze grid; the nearest free pose is
