@@ -16,6 +16,7 @@ import math
 import os
 import select
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -273,6 +274,16 @@ def _exit_when_orphaned(parent_pid: int) -> None:
     threading.Thread(target=watch, name="fork-parent-watch", daemon=True).start()
 
 
+def _torch_single_threaded_after_fork() -> None:
+    """In a forked query copy: OpenMP thread pools do not survive fork, and a copy whose parent
+    ran torch on two threads hangs at its first parallel op; one thread is safe. The pipelines'
+    results do not depend on torch's thread count (the objectness map already sets one thread for
+    every frame)."""
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
 def runner_preset(name: str) -> RunnerConfig:
     if name not in RUNNER_PRESETS:
         raise ScenarioError(f"unknown runner preset {name!r}; valid: {sorted(RUNNER_PRESETS)}")
@@ -440,6 +451,7 @@ class EpisodeRunner:
             status = 1
             try:
                 _exit_when_orphaned(parent)
+                _torch_single_threaded_after_fork()
                 self.thread.restart_after_fork()
                 for j in range(index):
                     self._fire(self.scenario.events_at("before_query", j), f"before query {j}")

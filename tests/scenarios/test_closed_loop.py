@@ -188,6 +188,42 @@ def test_independent_queries_start_from_the_explored_state(tmp_path):
         Failing(one, RunnerConfig(independent_queries=True)).run()
 
 
+def test_a_forked_query_copy_runs_torch_after_the_parent_ran_it_on_two_threads():
+    """OpenMP's thread pool does not survive fork: without the copy's switch to one thread its
+    first convolution never returns (the encoders load torch on two threads)."""
+    import os
+    import select
+
+    import torch
+
+    from scenarios.runner import _torch_single_threaded_after_fork
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        x, w = torch.randn(4, 3, 96, 96), torch.randn(16, 3, 3, 3)
+        expected = torch.nn.functional.conv2d(x, w)  # the parent's pool is up
+        read_fd, write_fd = os.pipe()
+        pid = os.fork()
+        if pid == 0:
+            try:
+                _torch_single_threaded_after_fork()
+                same = torch.equal(torch.nn.functional.conv2d(x, w), expected)
+                os.write(write_fd, b"same" if same else b"differs")
+            finally:
+                os._exit(0)
+        os.close(write_fd)
+        ready, _, _ = select.select([read_fd], [], [], 60.0)
+        if not ready:
+            os.kill(pid, 9)
+        answer = os.read(read_fd, 16) if ready else b"hung"
+        os.waitpid(pid, 0)
+        os.close(read_fd)
+        assert answer == b"same"
+    finally:
+        torch.set_num_threads(threads)
+
+
 def test_resume_keeps_finished_episodes_and_refuses_a_cut_line(tiny_run):
     from scenarios.errors import ScenarioError
 
