@@ -12,7 +12,6 @@ import dataclasses
 import json
 import os
 import sys
-import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from falh.config import preset
 from scenarios.errors import ScenarioError
 from scenarios.failures import failure_stage, failure_table, stage_markdown
 from scenarios.metrics import summarise
+from scenarios.orphans import exit_with_parent
 from scenarios.runner import EpisodeRunner, RunnerConfig
 from scenarios.spec import Scenario, load_scenario
 
@@ -63,17 +63,6 @@ def _run_one(path: str, runner_config: RunnerConfig, rrd_dir: str | None, rrd_fi
     result = EpisodeRunner(scenario, runner_config, rrd=rrd, episode_id=eid,
                            progress=_print_progress if verbose else None).run()
     return eid, result.records, result.exploration, result.wall_s
-
-
-def _exit_with_parent(parent_pid: int) -> None:
-    """Worker initializer: a worker whose parent died (killed eval) stops instead of running on."""
-    def watch() -> None:
-        while True:
-            time.sleep(2.0)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def _append_jsonl(path: Path, records: list[dict]) -> None:
@@ -161,7 +150,7 @@ def evaluate(files: list[Path], out_dir: Path, workers: int = 1, resume: bool = 
     else:
         # One fresh process per episode, whatever the worker count: no simulator, planner or
         # encoder state carries from one episode to the next.
-        with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1, initializer=_exit_with_parent,
+        with ProcessPoolExecutor(max_workers=max(1, workers), max_tasks_per_child=1, initializer=exit_with_parent,
                                  initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(_run_one, str(f), runner_config, rrd, str(single_rrd) if single_rrd else None, verbose,
                                    falh_preset) for f in todo]

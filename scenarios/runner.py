@@ -17,7 +17,6 @@ import os
 import select
 import signal
 import sys
-import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -44,6 +43,7 @@ from robot_sim.robot.rig import Rig, rig_preset
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
 from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb
+from scenarios.orphans import exit_with_parent
 from scenarios.reference_images import render_reference
 from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for
 from scenarios.spec import EventSpec, QuerySpec, Scenario, uncounted_categories
@@ -263,17 +263,6 @@ RUNNER_PRESETS = {
 }
 
 
-def _exit_when_orphaned(parent_pid: int) -> None:
-    """In a forked query copy: stop when the episode's process is gone (a killed eval)."""
-    def watch() -> None:
-        while True:
-            time.sleep(2.0)
-            if os.getppid() != parent_pid:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="fork-parent-watch", daemon=True).start()
-
-
 def _torch_single_threaded_after_fork() -> None:
     """In a forked query copy: OpenMP thread pools do not survive fork, and a copy whose parent
     ran torch on two threads hangs at its first parallel op; one thread is safe. The pipelines'
@@ -450,7 +439,7 @@ class EpisodeRunner:
             os.close(read_fd)
             status = 1
             try:
-                _exit_when_orphaned(parent)
+                exit_with_parent(parent)
                 _torch_single_threaded_after_fork()
                 self.thread.restart_after_fork()
                 for j in range(index):
