@@ -215,7 +215,7 @@ class RunnerConfig:
     # reported suites') each query starts where the one before ended, and any change of path
     # reshuffles the later queries: a screen's +2 or -3 comes mostly from that (session 34: a
     # fifth of tuning-b's outcomes moved with no change to the code). Independent queries compare
-    # each query's own outcome. Linux (fork) only, no Rerun recording.
+    # each query's own outcome. Needs os.fork (Linux, macOS); no Rerun recording.
     independent_queries: bool = False
     independent_query_wall_limit_s: float = 3600.0  # a forked copy that sends nothing by then is killed
 
