@@ -255,11 +255,15 @@ class RunnerConfig:
 # without editing the defaults. "verified-close-ups": close-ups from where the camera sees the
 # goal, confirmed only above a score bar, checked before a confident stop, and duels with the
 # runners-up within 0.1 (docs/scenarios.md, session 35). Not the default: over the four suites it
-# gained 11 queries and lost 7, with longer queries and a lower SPL (session 36).
+# gained 11 queries and lost 7, with longer queries and a lower SPL (session 36). "search-again"
+# (session 13's setting) and "close-looks" (session 27's) were judged on sequential runs, whose
+# path noise drowned them; the presets let the independent-queries protocol judge them again.
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
                                                confident_close_check=True, close_duel_margin=0.1),
+    "search-again": lambda: RunnerConfig(search_unseen_checks=4),
+    "close-looks": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0),
 }
 
 

@@ -553,6 +553,8 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("default") == RunnerConfig()
     verified = runner_preset("verified-close-ups")
     assert verified.confident_close_check and verified.close_up_view_max_m > 0 and verified.close_duel_margin > 0
+    assert runner_preset("search-again").search_unseen_checks > 0
+    assert runner_preset("close-looks").close_look_m > 0
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
