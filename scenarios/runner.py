@@ -135,6 +135,12 @@ class RunnerConfig:
     # tau are mostly distractors: 54 checks in 18 queries looked at the target once, and query
     # time nearly doubled (session 13, docs/scenarios.md).
     search_unseen_checks: int = 0
+    # A fresh cell is checked only when its best mask scores at least this much above the best
+    # mask the memory held within localizer.look_radius_m of it when the query began: the
+    # memory's answer there changed (an object moved in, or one seen only from afar is now seen
+    # from nearer), where a look-alike seen again scores as it did. None = any fresh cell above
+    # tau (sessions 8 and 13: those were mostly distractors).
+    search_unseen_gain: float | None = None
     # A confident view ends the search only when no remaining candidate on another object has a
     # higher coarse score: the visit order (equation 4) goes to a near cell first, and a
     # look-alike there (tuning/401 q0: a potted plant at 0.46 for "lemon", whose best cell scored
@@ -225,6 +231,8 @@ class RunnerConfig:
                                 f"and {self.look_within_m}")
         if not self.independent_query_wall_limit_s > 0:
             raise ScenarioError(f"runner.independent_query_wall_limit_s: need > 0, got {self.independent_query_wall_limit_s}")
+        if self.search_unseen_gain is not None and not 0.0 <= self.search_unseen_gain <= 2.0:
+            raise ScenarioError(f"runner.search_unseen_gain: need None (off) or 0 <= gain <= 2 (cosines), got {self.search_unseen_gain}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
         if self.view_goal_retries < 0:
@@ -258,11 +266,13 @@ class RunnerConfig:
 # gained 11 queries and lost 7, with longer queries and a lower SPL (session 36). "search-again"
 # (session 13's setting) and "close-looks" (session 27's) were judged on sequential runs, whose
 # path noise drowned them; the presets let the independent-queries protocol judge them again.
+# "search-changed" searches again for places whose score rose during the query (session 39).
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
                                                confident_close_check=True, close_duel_margin=0.1),
     "search-again": lambda: RunnerConfig(search_unseen_checks=4),
+    "search-changed": lambda: RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.15),
     "close-looks": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0),
 }
 
@@ -398,6 +408,7 @@ class EpisodeRunner:
         self.apt, self.session, self.fine, self.cfg, self.memory = apt, session, fine, cfg, memory
         self._during: list[EventSpec] = []  # this query's events still to fire
         self._query_t0 = 0.0
+        self._query_start_memory = None  # the memory when the current query began (search_unseen_gain)
         self.moved: set[str] = set()  # objects moved / added after exploration
         self.removed: set[str] = set()
         self.log = log
@@ -649,7 +660,8 @@ class EpisodeRunner:
             image=render_reference(spec.image.category, spec.image.variant, spec.image.seed))
         encoded = self.localizer.encode(query)
         self.thread.flush()
-        rank_at_start = memory_rank_of_target(*self.thread.snapshot().mask_scores(encoded.vector), truth.target_aabbs,
+        self._query_start_memory = self.thread.snapshot()
+        rank_at_start = memory_rank_of_target(*self._query_start_memory.mask_scores(encoded.vector), truth.target_aabbs,
                                               near_m=self.scenario.tolerances.goal_to_target_m)
         label = spec.text if spec.text is not None else f"image of a {spec.image.variant or ''} {spec.image.category}".replace("  ", " ")
         self._event_text(f"query {index}: {label}")
@@ -856,7 +868,8 @@ class EpisodeRunner:
 
     def _fresh_candidate(self, encoded, since: float, bar: float, visited: set, looked: list) -> Candidate | None:
         """The best cell stored at or after `since` that scores above `bar`, unvisited, whose best
-        mask is not on an object already looked at."""
+        mask is not on an object already looked at (and, with search_unseen_gain, whose best mask
+        outscores by that much what the memory held near it when the query began)."""
         snap = self.thread.snapshot()
         scores = snap.scores(encoded.vector)
         fresh = [i for i in np.flatnonzero(scores > bar)
@@ -871,8 +884,17 @@ class EpisodeRunner:
             known = bool(np.isfinite(point).all())
             if known and any(np.linalg.norm(point - p) <= radius for p in looked):
                 continue
+            if self.config.search_unseen_gain is not None and not (
+                    known and scores[i] - self._score_at_query_start(encoded, point, radius) >= self.config.search_unseen_gain):
+                continue
             return Candidate(e.key, e.pose, e.T_world_cam, float(scores[i]), 0, e.stamp, point.copy() if known else None)
         return None
+
+    def _score_at_query_start(self, encoded, xyz, radius_m: float) -> float:
+        """The best similarity among the masks the memory held within radius_m of xyz when the
+        query began; -1 (the lowest cosine) where it held none."""
+        near = self._query_start_memory.views_near(encoded.vector, xyz, radius_m)
+        return max(-1.0, float(near.max())) if len(near) else -1.0
 
     def _memory_outranks(self, found: FineResult, candidates) -> bool:
         """Whether a remaining candidate on another object (its point farther than same_goal_m

@@ -554,6 +554,7 @@ def test_runner_presets_are_named_configs():
     verified = runner_preset("verified-close-ups")
     assert verified.confident_close_check and verified.close_up_view_max_m > 0 and verified.close_duel_margin > 0
     assert runner_preset("search-again").search_unseen_checks > 0
+    assert runner_preset("search-changed").search_unseen_gain > 0
     assert runner_preset("close-looks").close_look_m > 0
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
@@ -643,6 +644,48 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     assert searched and all(v["search"] == "unseen" for v in searched), rec["reason"]
     assert searched[0]["coarse_score"] > 0.15 and searched[0]["status"] == "looked"  # above tau, the bar with no possible goal
     assert rec["goal_error_m"] is not None, rec["reason"]
+
+
+def test_searching_again_with_a_gain_checks_only_places_whose_score_rose_during_the_query():
+    """search_unseen_gain: a look-alike seen again scores as it did when the query began and is
+    passed by; a place where the memory held a weak mask (a book now stands on that table) or
+    nothing at all is checked."""
+    from types import SimpleNamespace
+
+    from falh.config import MemoryConfig
+    from falh.geometry import Pose2D as FalhPose2D, camera_pose_from_ground
+    from falh.memory import Memory
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    dim = 8
+
+    def feature(score):  # a unit vector whose cosine with the query (axis 0) is `score`
+        f = np.zeros(dim, dtype=np.float32)
+        f[0], f[1] = score, math.sqrt(1.0 - score * score)
+        return f[None]
+
+    memory = Memory(MemoryConfig(cell_size_m=0.5, yaw_bins=8), dim)
+    cam = lambda x, y: camera_pose_from_ground(FalhPose2D(x, y, 0.0), height=1.0)
+    look_alike, table = np.array([[2.0, 0.0, 0.5]]), np.array([[0.0, 3.0, 0.7]])
+    memory.insert(feature(0.40), cam(0.1, 0.1), 1.0, points=look_alike)
+    memory.insert(feature(0.05), cam(0.1, 2.1), 1.0, points=table)
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.thread = SimpleNamespace(snapshot=memory.snapshot)
+    runner.localizer = SimpleNamespace(config=SimpleNamespace(look_radius_m=0.5))
+    runner._query_start_memory = memory.snapshot()
+    encoded = SimpleNamespace(vector=np.eye(dim, dtype=np.float32)[0])
+    memory.insert(feature(0.45), cam(1.1, 0.1), 5.0, points=look_alike + [0.1, 0.0, 0.0])  # seen again, from nearer
+    memory.insert(feature(0.35), cam(0.1, 4.1), 5.0, points=table + [0.2, 0.0, 0.0])  # the book on the table
+
+    runner.config = RunnerConfig(search_unseen_checks=4)  # any fresh cell above the bar: the look-alike first
+    assert runner._fresh_candidate(encoded, 2.0, 0.2, set(), []).score == pytest.approx(0.45, abs=1e-3)
+    runner.config = RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.15)
+    found = runner._fresh_candidate(encoded, 2.0, 0.2, set(), [])
+    assert found.score == pytest.approx(0.35, abs=1e-3) and found.object_xyz[1] == pytest.approx(3.0)
+    runner.config = RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.5)
+    assert runner._fresh_candidate(encoded, 2.0, 0.2, set(), []) is None
+    with pytest.raises(ScenarioError, match="search_unseen_gain"):
+        RunnerConfig(search_unseen_gain=-0.1)
 
 
 def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
