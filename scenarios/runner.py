@@ -266,7 +266,8 @@ class RunnerConfig:
 # gained 11 queries and lost 7, with longer queries and a lower SPL (session 36). "search-again"
 # (session 13's setting) and "close-looks" (session 27's) were judged on sequential runs, whose
 # path noise drowned them; the presets let the independent-queries protocol judge them again.
-# "search-changed" searches again for places whose score rose during the query (session 39).
+# "search-changed" searches again for places whose score rose during the query (session 39), and
+# "close-looks-search-changed" does both.
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
@@ -274,6 +275,8 @@ RUNNER_PRESETS = {
     "search-again": lambda: RunnerConfig(search_unseen_checks=4),
     "search-changed": lambda: RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.15),
     "close-looks": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0),
+    "close-looks-search-changed": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0,
+                                                       search_unseen_checks=4, search_unseen_gain=0.15),
 }
 
 

@@ -556,6 +556,8 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("search-again").search_unseen_checks > 0
     assert runner_preset("search-changed").search_unseen_gain > 0
     assert runner_preset("close-looks").close_look_m > 0
+    both = runner_preset("close-looks-search-changed")
+    assert both.close_look_m > 0 and both.search_unseen_gain > 0
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
