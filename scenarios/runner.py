@@ -121,7 +121,9 @@ class RunnerConfig:
     # every stored mask). Off: the object prior does not tell objects from clutter (every stored
     # mask scored 0.8 or more), so a flat holds ~100 such places (~50 at 0.8 m grouping), the tour
     # goes to the nearest, and with 0.8 m and 250 s the tuning suite stayed at 30/50
-    # (docs/scenarios.md, session 27).
+    # (docs/scenarios.md, session 27). With independent queries (preset close-looks, session 39):
+    # +7 -3 on tuning, static targets ranked first at query start 13 -> 17 of 24; not yet run on
+    # the reported suites, and the demo's 10-minute budget has not been checked with it.
     close_look_m: float = 0.0
     close_look_beyond_m: float = 1.8
     close_look_min_prior: float = 0.5
@@ -133,7 +135,9 @@ class RunnerConfig:
     # where the memory's views are old), checking any cell that a fresh view scores above tau.
     # 0 = off (the paper: the best of the candidates, or nothing). Off because fresh views above
     # tau are mostly distractors: 54 checks in 18 queries looked at the target once, and query
-    # time nearly doubled (session 13, docs/scenarios.md).
+    # time nearly doubled (session 13, docs/scenarios.md). With search_unseen_gain 0.15 (preset
+    # search-changed), 5 of 9 checks were on the target, +3 -0 on tuning with independent queries,
+    # queries 31 % longer (session 39); not yet run on the reported suites.
     search_unseen_checks: int = 0
     # A fresh cell is checked only when its best mask scores at least this much above the best
     # mask the memory held within localizer.look_radius_m of it when the query began: the
