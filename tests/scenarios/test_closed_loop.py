@@ -686,6 +686,8 @@ def test_searching_again_with_a_gain_checks_only_places_whose_score_rose_during_
     assert found.score == pytest.approx(0.35, abs=1e-3) and found.object_xyz[1] == pytest.approx(3.0)
     runner.config = RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.5)
     assert runner._fresh_candidate(encoded, 2.0, 0.2, set(), []) is None
+    memory.insert(feature(0.30), cam(3.1, 3.1), 6.0, points=np.array([[4.0, 4.0, 0.3]]))  # where the memory held nothing
+    assert runner._fresh_candidate(encoded, 2.0, 0.2, set(), []).object_xyz[0] == pytest.approx(4.0)
     with pytest.raises(ScenarioError, match="search_unseen_gain"):
         RunnerConfig(search_unseen_gain=-0.1)
 
