@@ -122,9 +122,11 @@ class RunnerConfig:
     # mask scored 0.8 or more), so a flat holds ~100 such places (~50 at 0.8 m grouping), the tour
     # goes to the nearest, and with 0.8 m and 250 s the tuning suite stayed at 30/50
     # (docs/scenarios.md, session 27). With independent queries (preset close-looks, session 39):
-    # +7 -3 on tuning, static targets ranked first at query start 13 -> 17 of 24; not yet run on
-    # the reported suites, and the demo's 10-minute budget has not been checked with it.
+    # +7 -3 on tuning, static targets ranked first at query start 13 -> 17 of 24. With the search
+    # below (preset close-looks-search-changed, session 40): static 0.84 -> 0.88, dynamic 0.74 ->
+    # 0.78, but `falh-sim demo` took 783 s against its 600 s budget (docs/scenarios.md).
     close_look_m: float = 0.0
+    close_look_within_m: float = 2.5  # free poses this near the place are tried (look_within_m's role)
     close_look_beyond_m: float = 1.8
     close_look_min_prior: float = 0.5
     close_look_cluster_m: float = 0.5  # stored masks this near a better one are the same place
@@ -137,7 +139,8 @@ class RunnerConfig:
     # tau are mostly distractors: 54 checks in 18 queries looked at the target once, and query
     # time nearly doubled (session 13, docs/scenarios.md). With search_unseen_gain 0.15 (preset
     # search-changed), 5 of 9 checks were on the target, +3 -0 on tuning with independent queries,
-    # queries 31 % longer (session 39); not yet run on the reported suites.
+    # queries 31 % longer (session 39). With close looks, on the reported suites, see close_look_m:
+    # a search that checks nothing explores on until the search ends, which overran the demo.
     search_unseen_checks: int = 0
     # A fresh cell is checked only when its best mask scores at least this much above the best
     # mask the memory held within localizer.look_radius_m of it when the query began: the
@@ -248,6 +251,9 @@ class RunnerConfig:
         if self.close_look_m < 0 or (self.close_look_m > 0 and self.close_look_beyond_m <= self.close_look_m):
             raise ScenarioError(f"runner.close_look_m: need 0 (off) or 0 < close_look_m < close_look_beyond_m, got "
                                 f"{self.close_look_m} and {self.close_look_beyond_m}")
+        if self.close_look_m > 0 and self.close_look_within_m <= self.close_look_m:
+            raise ScenarioError(f"runner.close_look_within_m: need more than close_look_m ({self.close_look_m}), got "
+                                f"{self.close_look_within_m}")
         if self.approach_squeeze_margin_m is not None and self.approach_squeeze_margin_m < 0:
             raise ScenarioError(f"runner.approach_squeeze_margin_m: need None (off) or >= 0, got {self.approach_squeeze_margin_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
@@ -556,7 +562,7 @@ class EpisodeRunner:
             xyz = min(targets, key=lambda p: math.hypot(p[0] - pose.x, p[1] - pose.y))
             tried.append(xyz)
             stand_off = max(cfg.close_look_m, self._view_distance(float(xyz[2])))
-            goal = self._view_around(session.nav.cost_grid(), xyz, pose, stand_off)
+            goal = self._pose_facing(session.nav.cost_grid(), xyz, pose, stand_off, cfg.close_look_within_m)
             if goal is None or session.drive_to(goal, end)[0] != "reached":
                 failed += 1
                 continue
@@ -1165,8 +1171,14 @@ class EpisodeRunner:
         after a failed closer pose missed a target the memory pointed at 4 times in 9)."""
         if not self.config.view_from_any_side:
             return None
+        return self._pose_facing(grid, xyz, robot, stand_off, self.config.look_within_m)
+
+    @staticmethod
+    def _pose_facing(grid, xyz, robot: Pose2D, stand_off: float, within_m: float) -> Pose2D | None:
+        """The free pose within within_m of the object nearest it, at least stand_off - 0.2 m
+        away, with a line of sight, facing it (None: no such pose)."""
         centre = Pose2D(float(xyz[0]), float(xyz[1]), 0.0)
-        cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2, max_radius_m=self.config.look_within_m)
+        cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2, max_radius_m=within_m)
         return candidate_goal(grid, centre, robot, look_at_xy=xyz[:2], config=cfg).pose
 
     def _look_around(self, encoded, deadline: float):

@@ -805,16 +805,19 @@ def test_close_looks_target_the_object_like_places_seen_only_from_afar():
     assert len(runner._far_seen_places()) == 2  # now the wall is one too
     with pytest.raises(ScenarioError, match="close_look_m"):
         RunnerConfig(close_look_m=2.0, close_look_beyond_m=1.8)
+    with pytest.raises(ScenarioError, match="close_look_within_m"):
+        RunnerConfig(close_look_m=1.2, close_look_within_m=1.0)
 
 
 def test_close_looks_after_exploration_store_near_views():
     """With close looks on, the robot drives up to places its exploration saw from afar and the
-    memory gets their near views before the first query."""
+    memory gets their near views before the first query; the looks pick their own poses, so
+    candidates looked at from their stored poses (look_within_m 0) do not stop them."""
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     spec = dict(TINY, events=[], explore=dict(TINY["explore"], time_limit_s=90.0),
                 queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
-    result = EpisodeRunner(parse_scenario(spec), RunnerConfig(close_look_m=1.2, close_look_budget_s=40.0)).run()
+    result = EpisodeRunner(parse_scenario(spec), RunnerConfig(close_look_m=1.2, close_look_budget_s=40.0, look_within_m=0.0)).run()
     looks = result.exploration["close_looks"]
     assert looks["looks"] >= 1, looks
     assert looks["sim_time_s"] <= 40.0 + 1.0
