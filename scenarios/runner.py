@@ -279,15 +279,16 @@ class RunnerConfig:
 # path noise drowned them; the presets let the independent-queries protocol judge them again.
 # "search-changed" searches again for places whose score rose during the query (session 39), and
 # "close-looks-search-changed" does both.
+_CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
+_SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
                                                confident_close_check=True, close_duel_margin=0.1),
     "search-again": lambda: RunnerConfig(search_unseen_checks=4),
-    "search-changed": lambda: RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.15),
-    "close-looks": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0),
-    "close-looks-search-changed": lambda: RunnerConfig(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0,
-                                                       search_unseen_checks=4, search_unseen_gain=0.15),
+    "search-changed": lambda: RunnerConfig(**_SEARCH_CHANGED),
+    "close-looks": lambda: RunnerConfig(**_CLOSE_LOOKS),
+    "close-looks-search-changed": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
 }
 
 
