@@ -156,6 +156,10 @@ class RunnerConfig:
     # of 50 (docs/scenarios.md).
     confident_unless_outranked: bool = True
     search_unseen_period_s: float = 2.0  # how often (sim s) the search asks the memory
+    # Sim seconds the search may explore (a check begun by then is finished); None = until the
+    # query's search ends. Why: a search that finds nothing to check explores until the search
+    # ends, which overran the demo (session 40: 203, 219 and 184 s of 240 s limits).
+    search_unseen_budget_s: float | None = None
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
     # try up to 8 of its cells, 1 m apart, for one that a free pose sees.
     search_unseen_camera: CameraCoverageConfig = field(default_factory=lambda: CameraCoverageConfig(targets_per_patch=8))
@@ -241,6 +245,9 @@ class RunnerConfig:
             raise ScenarioError(f"runner.independent_query_wall_limit_s: need > 0, got {self.independent_query_wall_limit_s}")
         if self.search_unseen_gain is not None and not 0.0 <= self.search_unseen_gain <= 2.0:
             raise ScenarioError(f"runner.search_unseen_gain: need None (off) or 0 <= gain <= 2 (cosines), got {self.search_unseen_gain}")
+        if self.search_unseen_budget_s is not None and not self.search_unseen_budget_s > 0:
+            raise ScenarioError(f"runner.search_unseen_budget_s: need None (until the search ends) or > 0 s, got "
+                                f"{self.search_unseen_budget_s}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
         if self.view_goal_retries < 0:
@@ -733,9 +740,12 @@ class EpisodeRunner:
                 reason = f"checked {len(visits)} candidates"
             else:
                 reason = "time limit"
+        searched_again_s = None  # sim seconds the search again took, checks included (None: it did not run)
         if (self.config.search_unseen_checks > 0 and not verified and not unconfirmed
                 and not any(found.confident for found, _ in possible) and session.sim_time < search_end):
+            search_start = session.sim_time
             reason = self._search_unseen(encoded, search_end, deadline, visited, checked, looked, visits, possible, reason)
+            searched_again_s = session.sim_time - search_start
         objects = verified or unconfirmed
         if objects:  # the memory ranks the objects: its many views beat one close-up's score
             final = self._choose_goal([(found, visit) for found, visit, _ in objects], encoded, deadline,
@@ -788,6 +798,7 @@ class EpisodeRunner:
                   "target_memory_score": None if rank_at_start[1] is None else round(rank_at_start[1], 4),
                   # ... and at its end, against where the target is then: did the search store it?
                   "target_memory_rank_end": rank_at_end[0],
+                  "searched_again_s": None if searched_again_s is None else round(searched_again_s, 1),
                   "odometry_recoveries": session.rig.odometry_stats.recoveries,
                   "visits": self._score_visits(visits, truth)}
         if record["shortest_path_m"] is not None and not math.isfinite(record["shortest_path_m"]):
@@ -844,16 +855,17 @@ class EpisodeRunner:
         the camera saw during this query, and whenever a view taken in this search scores above
         tau, check that cell as a candidate; the final choice among all possible goals stays by
         score. (A bar of "above every possible goal so far" checked 3 cells in 30 queries.) Stops
-        at a confident match, after search_unseen_checks checks, or at search_end. Returns the
-        query's reason."""
+        at a confident match, after search_unseen_checks checks, when search_unseen_budget_s has
+        passed, or at search_end. Returns the query's reason."""
         session, cfg = self.session, self.config
         t_start = session.sim_time
+        explore_end = search_end if cfg.search_unseen_budget_s is None else min(search_end, t_start + cfg.search_unseen_budget_s)
         tau = self.fine.config.tau if encoded.query.is_text else self.fine.config.tau_image
         explorer = CameraCoverageExplorer(camera=cfg.search_unseen_camera, look_around_before_done=False)
         exploration = ExplorationSession(session.nav, explorer, use_goal_yaw=True, seen_since=self._query_depth_frame)
         checks, next_check = 0, t_start + cfg.search_unseen_period_s
         self._event_text(f"no confident match ({reason}): searching the places not seen during this query")
-        while session.sim_time < search_end:
+        while session.sim_time < explore_end:
             cmd = exploration.step(session.sense(), session.sim_time)
             if exploration.status != "exploring":
                 return f"{reason}; searched again for {session.sim_time - t_start:.0f} s ({exploration.reason})"
@@ -879,6 +891,8 @@ class EpisodeRunner:
                 return f"confident match while searching again ({checks} checks)"
             if checks >= cfg.search_unseen_checks:
                 return f"{reason}; searched again: {checks} checks"
+        if session.sim_time < search_end:
+            return f"{reason}; searched again for its budget, {cfg.search_unseen_budget_s:.0f} s ({checks} checks)"
         return f"{reason}; searched again until the time limit ({checks} checks)"
 
     def _fresh_candidate(self, encoded, since: float, bar: float, visited: set, looked: list) -> Candidate | None:

@@ -646,6 +646,22 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     assert searched and all(v["search"] == "unseen" for v in searched), rec["reason"]
     assert searched[0]["coarse_score"] > 0.15 and searched[0]["status"] == "looked"  # above tau, the bar with no possible goal
     assert rec["goal_error_m"] is not None, rec["reason"]
+    assert rec["searched_again_s"] > 0
+
+
+def test_searching_again_stops_at_its_budget():
+    """search_unseen_budget_s bounds the search again: with a budget shorter than the period at
+    which it asks the memory, it checks nothing and ends after its budget, not at the search end."""
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
+    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0, search_unseen_budget_s=1.0)
+    (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
+    assert [v for v in rec["visits"] if "search" in v] == [], rec["visits"]
+    assert 1.0 <= rec["searched_again_s"] < 1.5, rec
+    assert "searched again for its budget, 1 s (0 checks)" in rec["reason"], rec["reason"]
+    with pytest.raises(ScenarioError, match="search_unseen_budget_s"):
+        RunnerConfig(search_unseen_budget_s=0.0)
 
 
 def test_searching_again_with_a_gain_checks_only_places_whose_score_rose_during_the_query():
