@@ -124,8 +124,9 @@ class RunnerConfig:
     # (docs/scenarios.md, session 27). With independent queries (preset close-looks, session 39):
     # +7 -3 on tuning, static targets ranked first at query start 13 -> 17 of 24. With the search
     # below (preset close-looks-search-changed, session 40): static 0.84 -> 0.88, dynamic 0.74 ->
-    # 0.78, but `falh-sim demo` took 783 s against its 600 s budget; with close looks alone, 545 s
-    # (docs/scenarios.md). Close looks alone are not yet run on the reported suites.
+    # 0.78, but `falh-sim demo` took 783 s against its 600 s budget; with close looks alone, 545 s.
+    # Close looks alone (preset close-looks, session 41): static 0.84 -> 0.84, dynamic 0.74 ->
+    # 0.76, the target ranked first at query start more often, SPL lower (docs/scenarios.md).
     close_look_m: float = 0.0
     close_look_within_m: float = 2.5  # free poses this near the place are tried (look_within_m's role)
     close_look_beyond_m: float = 1.8
