@@ -286,7 +286,8 @@ class RunnerConfig:
 # (session 13's setting) and "close-looks" (session 27's) were judged on sequential runs, whose
 # path noise drowned them; the presets let the independent-queries protocol judge them again.
 # "search-changed" searches again for places whose score rose during the query (session 39), and
-# "close-looks-search-changed" does both.
+# "close-looks-search-changed" does both; "close-looks-search-bounded" also stops the search after
+# 60 sim s, which kept `falh-sim demo` within its 10 minutes (session 41).
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
 _SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
 RUNNER_PRESETS = {
@@ -297,6 +298,7 @@ RUNNER_PRESETS = {
     "search-changed": lambda: RunnerConfig(**_SEARCH_CHANGED),
     "close-looks": lambda: RunnerConfig(**_CLOSE_LOOKS),
     "close-looks-search-changed": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
+    "close-looks-search-bounded": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
 }
 
 

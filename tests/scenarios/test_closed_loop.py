@@ -1,6 +1,7 @@
 """A tiny scenario end to end: real PyBullet, real OMPL, real memory thread, real Rerun file."""
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -558,6 +559,9 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("close-looks").close_look_m > 0
     both = runner_preset("close-looks-search-changed")
     assert both.close_look_m > 0 and both.search_unseen_gain > 0
+    bounded = runner_preset("close-looks-search-bounded")
+    assert bounded.search_unseen_budget_s == 60.0 and both.search_unseen_budget_s is None
+    assert dataclasses.replace(bounded, search_unseen_budget_s=None) == both
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
