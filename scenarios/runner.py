@@ -161,7 +161,8 @@ class RunnerConfig:
     # query's search ends. Why: a search that finds nothing to check explores until the search
     # ends, which overran the demo (session 40: 203, 219 and 184 s of 240 s limits). With close
     # looks and the gain, 60 s (preset close-looks-search-bounded, session 42): static 0.84 ->
-    # 0.82, dynamic 0.74 -> 0.72; the losses were path noise, not the bound (docs/scenarios.md).
+    # 0.82, dynamic 0.74 -> 0.72; the lost queries show path noise, not the bound at work
+    # (docs/scenarios.md).
     search_unseen_budget_s: float | None = None
     # The whole flat is one unseen patch at first, and its nearest cell is often behind a wall:
     # try up to 8 of its cells, 1 m apart, for one that a free pose sees.
