@@ -82,6 +82,11 @@ class RunnerConfig:
     # nearest free pose on any side of it (within look_within_m) before falling back to the
     # stored far view.
     view_from_any_side: bool = True
+    # A stored view that had to move (its pose is no longer free) or that stands nearer the
+    # object than the camera sees at the object's height is replaced by the nearest pose that
+    # faces the object from far enough. Off: the paper's stored view, moved to face a point 1 m
+    # along its heading.
+    stored_view_sees_object: bool = False
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
@@ -302,6 +307,7 @@ RUNNER_PRESETS = {
     "close-looks": lambda: RunnerConfig(**_CLOSE_LOOKS),
     "close-looks-search-changed": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
     "close-looks-search-bounded": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
+    "stored-views-facing": lambda: RunnerConfig(stored_view_sees_object=True),
 }
 
 
@@ -1184,7 +1190,32 @@ class EpisodeRunner:
             goal = candidate_goal(grid, camera, robot)
         except NavigationError:
             return None
+        if xyz is not None and goal.pose is not None and self.config.stored_view_sees_object:
+            return self._stored_view_facing(grid, camera, goal, xyz, robot, visit)
         return goal.pose
+
+    def _stored_view_facing(self, grid, camera: Pose2D, goal, xyz, robot: Pose2D, visit: dict) -> Pose2D:
+        """The stored view, or the nearest pose to it that faces the object from where the camera
+        can see it. A stored pose that is no longer free moves to a ring pose facing a point 1 m
+        along the stored heading, not the object, and a view may stand too near a low object for
+        the camera's lower edge (static/305 "mallet": a hammer on the floor was looked at from
+        1.37 m and 1.72 m, below the image and cut by its edge)."""
+        stand_off = self._view_distance(float(xyz[2]))
+        distance = math.hypot(goal.pose.x - xyz[0], goal.pose.y - xyz[1])
+        too_near = distance < stand_off - 0.2
+        if not too_near and not goal.moved_m > 0:
+            return goal.pose
+        cfg = CandidateGoalConfig(min_view_distance_m=max(CandidateGoalConfig.min_view_distance_m, stand_off))
+        facing = candidate_goal(grid, camera, robot, look_at_xy=xyz[:2], config=cfg)
+        why = f"{distance:.2f} m from the object, which the camera sees from {stand_off:.2f} m" if too_near \
+            else f"the stored pose moved {goal.moved_m:.2f} m"
+        if "view" in visit:  # why no nearer view was taken
+            why = f"{why}; {visit['view']}"
+        if facing.pose is None:
+            visit["view"] = f"stored (facing the object: {facing.reason}; {why})"
+            return goal.pose
+        visit["view"] = f"stored, facing the object ({why})"
+        return facing.pose
 
     def _view_around(self, grid, xyz, robot: Pose2D, stand_off: float) -> Pose2D | None:
         """The free pose nearest the object, at least stand_off - 0.2 m from it, on any side with a

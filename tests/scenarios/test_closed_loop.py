@@ -333,6 +333,46 @@ def test_an_object_hidden_from_the_stored_side_is_looked_at_from_another_side():
     assert visit["view"].startswith("stored (closer: no free pose")
 
 
+def test_a_stored_view_too_near_a_floor_object_steps_back_and_faces_it():
+    """stored_view_sees_object: a stored pose 1.3 m from a floor object (below the image's lower
+    edge from a 1.15 m camera pitched 12 degrees down) is replaced by the nearest free pose far
+    enough to see it, facing it; a stored pose that is free and far enough is kept as it is."""
+    from types import SimpleNamespace
+
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+    from tests.navigation.synthetic import World
+
+    pitch, half_fov, h = math.radians(12.0), math.radians(21.0), 240
+    T = np.eye(4)
+    T[:3, 2] = [math.cos(pitch), 0.0, -math.sin(pitch)]
+    T[2, 3] = 1.15
+    K = np.diag([1.0, (h / 2) / math.tan(half_fov), 1.0])
+    grid = World.empty(8.0, 4.0).truth_cost_grid()
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session = SimpleNamespace(nav=SimpleNamespace(cost_grid=lambda: grid),
+                                     latest_frame=SimpleNamespace(T_world_cam_est=T, K=K, depth=np.zeros((h, 320))))
+    hammer = np.array([5.0, 2.0, 0.02])
+    near = SimpleNamespace(pose=Pose2D(3.7, 2.0, 0.3), object_xyz=hammer)
+    robot = Pose2D(1.0, 2.0, 0.0)
+
+    runner.config = RunnerConfig(stored_view_sees_object=True)
+    stand_off = runner._view_distance(0.02)  # ~2.1 m
+    visit = {}
+    pose = runner._reachable_view(near, robot, visit)
+    assert visit["view"].startswith("stored, facing the object (1.30 m from the object"), visit
+    assert stand_off - 1e-6 <= math.hypot(pose.x - 5.0, pose.y - 2.0) <= stand_off + 0.2
+    assert abs(math.remainder(pose.yaw - math.atan2(2.0 - pose.y, 5.0 - pose.x), 2 * math.pi)) < 1e-9
+
+    far = SimpleNamespace(pose=Pose2D(2.6, 2.0, 0.3), object_xyz=hammer)  # 2.4 m: sees it
+    visit = {}
+    assert runner._reachable_view(far, robot, visit) == far.pose and "view" not in visit
+
+    runner.config = RunnerConfig()  # off: the stored view as it is
+    visit = {}
+    assert runner._reachable_view(near, robot, visit) == near.pose and "view" not in visit
+
+
 def test_a_confident_view_ends_the_search_only_when_no_other_object_scores_higher():
     """The visit order goes to a near cell first; a look-alike there must not end the query while
     the memory scores another object higher than that look (other views of the same object, or
