@@ -84,8 +84,10 @@ class RunnerConfig:
     view_from_any_side: bool = True
     # A stored view that had to move (its pose is no longer free) or that stands nearer the
     # object than the camera sees at the object's height is replaced by the nearest pose that
-    # faces the object from far enough. Off: the paper's stored view, moved to face a point 1 m
-    # along its heading.
+    # faces the object from far enough. Off: the stored view, moved to face a point 1 m along its
+    # heading. It fixed static/305 "mallet" with that query alone, but on tuning with independent
+    # queries 26 -> 25 of 50 (+0 -1: the stored heading had shown the target beside the cell's
+    # best mask), and static 42 -> 40 (path noise; docs/scenarios.md, session 43).
     stored_view_sees_object: bool = False
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
@@ -1207,8 +1209,10 @@ class EpisodeRunner:
             return goal.pose
         cfg = CandidateGoalConfig(min_view_distance_m=max(CandidateGoalConfig.min_view_distance_m, stand_off))
         facing = candidate_goal(grid, camera, robot, look_at_xy=xyz[:2], config=cfg)
-        why = f"{distance:.2f} m from the object, which the camera sees from {stand_off:.2f} m" if too_near \
-            else f"the stored pose moved {goal.moved_m:.2f} m"
+        reasons = [f"the stored pose moved {goal.moved_m:.2f} m"] if goal.moved_m > 0 else []
+        if too_near:
+            reasons.append(f"{distance:.2f} m from the object, which the camera sees from {stand_off:.2f} m")
+        why = ", ".join(reasons)
         if "view" in visit:  # why no nearer view was taken
             why = f"{why}; {visit['view']}"
         if facing.pose is None:
