@@ -89,6 +89,14 @@ class RunnerConfig:
     # queries 26 -> 25 of 50 (+0 -1: the stored heading had shown the target beside the cell's
     # best mask), and static 42 -> 40 (path noise; docs/scenarios.md, session 43).
     stored_view_sees_object: bool = False
+    # A candidate whose stored view no free pose can stand in for (candidate_goal looks at the
+    # point 1 m along the stored heading: beside a counter or a shelf that point lies inside the
+    # furniture, and the 2-D map's line of sight crosses it from every pose) is looked at facing its
+    # object instead: from the nearest free pose to the stored one, else from any side within
+    # look_within_m, else from any side with occupied cells this near the object ignored (its
+    # support, as approaches ignore 0.7 m). None: the candidate is given up ("no reachable pose
+    # sees the candidate"); the static suite gave up 9 looks at its targets so (e3fa5d4).
+    unreachable_view_free_m: float | None = None
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
@@ -310,7 +318,14 @@ RUNNER_PRESETS = {
     "close-looks-search-changed": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
     "close-looks-search-bounded": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
     "stored-views-facing": lambda: RunnerConfig(stored_view_sees_object=True),
+    "unreachable-views-facing": lambda: RunnerConfig(unreachable_view_free_m=0.7),
 }
+
+
+def _unreachable(visit: dict, reason: str) -> str:
+    """A visit's view text when no pose stands in for the stored view, after why no nearer view
+    was taken when one was tried."""
+    return f"none: {reason}" if "view" not in visit else f"{visit['view']}; stored pose: {reason}"
 
 
 def _torch_single_threaded_after_fork() -> None:
@@ -1190,11 +1205,36 @@ class EpisodeRunner:
                         return around
         try:
             goal = candidate_goal(grid, camera, robot)
-        except NavigationError:
+        except NavigationError as exc:
+            visit["view"] = _unreachable(visit, str(exc))
             return None
-        if xyz is not None and goal.pose is not None and self.config.stored_view_sees_object:
+        if goal.pose is None:
+            visit["view"] = _unreachable(visit, goal.reason)
+            if xyz is not None and self.config.unreachable_view_free_m is not None:
+                return self._view_facing_instead(grid, camera, xyz, robot, visit)
+            return None
+        if xyz is not None and self.config.stored_view_sees_object:
             return self._stored_view_facing(grid, camera, goal, xyz, robot, visit)
         return goal.pose
+
+    def _view_facing_instead(self, grid, camera: Pose2D, xyz, robot: Pose2D, visit: dict) -> Pose2D | None:
+        """unreachable_view_free_m: a pose facing the candidate's object when none stands in for its
+        stored view; visit["view"] says which was taken, after why the stored view was not."""
+        stand_off = self._view_distance(float(xyz[2]))
+        cfg = CandidateGoalConfig(min_view_distance_m=max(CandidateGoalConfig.min_view_distance_m, stand_off - 0.2))
+        facing = candidate_goal(grid, camera, robot, look_at_xy=xyz[:2], config=cfg)
+        if facing.pose is not None:
+            visit["view"] = f"near the stored pose, facing the object ({visit['view']})"
+            return facing.pose
+        around = self._pose_facing(grid, xyz, robot, stand_off, self.config.look_within_m)
+        if around is not None:
+            visit["view"] = f"around the object ({visit['view']})"
+            return around
+        around = self._pose_facing(grid, xyz, robot, stand_off, self.config.look_within_m,
+                                   target_free_m=self.config.unreachable_view_free_m)
+        if around is not None:
+            visit["view"] = f"around the object, over its support ({visit['view']})"
+        return around
 
     def _stored_view_facing(self, grid, camera: Pose2D, goal, xyz, robot: Pose2D, visit: dict) -> Pose2D:
         """The stored view, or the nearest pose to it that faces the object from where the camera
@@ -1231,11 +1271,14 @@ class EpisodeRunner:
         return self._pose_facing(grid, xyz, robot, stand_off, self.config.look_within_m)
 
     @staticmethod
-    def _pose_facing(grid, xyz, robot: Pose2D, stand_off: float, within_m: float) -> Pose2D | None:
+    def _pose_facing(grid, xyz, robot: Pose2D, stand_off: float, within_m: float,
+                     target_free_m: float = CandidateGoalConfig.target_free_radius_m) -> Pose2D | None:
         """The free pose within within_m of the object nearest it, at least stand_off - 0.2 m
-        away, with a line of sight, facing it (None: no such pose)."""
+        away, with a line of sight (occupied cells within target_free_m of the object do not
+        block it), facing it (None: no such pose)."""
         centre = Pose2D(float(xyz[0]), float(xyz[1]), 0.0)
-        cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2, max_radius_m=within_m)
+        cfg = CandidateGoalConfig(min_view_distance_m=stand_off - 0.2, max_radius_m=within_m,
+                                  target_free_radius_m=target_free_m)
         return candidate_goal(grid, centre, robot, look_at_xy=xyz[:2], config=cfg).pose
 
     def _look_around(self, encoded, deadline: float):

@@ -373,6 +373,38 @@ def test_a_stored_view_too_near_a_floor_object_steps_back_and_faces_it():
     assert runner._reachable_view(near, robot, visit) == near.pose and "view" not in visit
 
 
+def test_a_stored_view_beside_a_counter_is_replaced_by_a_view_facing_its_object():
+    """unreachable_view_free_m: a stored camera 0.5 m before a counter faces a point 1 m ahead,
+    inside the counter, which no free pose sees on the 2-D map; the robot then looks at the
+    candidate's object on the counter instead, over the counter's edge. Off: the candidate is
+    given up, and the visit says why."""
+    from types import SimpleNamespace
+
+    from navigation.candidate_goal import line_of_sight
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+    from tests.navigation.synthetic import World
+
+    grid = World.empty(8.0, 4.0).box(2.5, 1.0, 3.3, 3.0).truth_cost_grid()
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session = SimpleNamespace(nav=SimpleNamespace(cost_grid=lambda: grid), latest_frame=None)
+    mug = np.array([2.8, 2.0, 0.9])  # 0.3 m behind the counter's front edge
+    cand = SimpleNamespace(pose=Pose2D(2.0, 2.0, 0.0), object_xyz=mug)
+    robot = Pose2D(0.6, 0.6, 0.0)
+
+    runner.config = RunnerConfig()
+    visit = {}
+    assert runner._reachable_view(cand, robot, visit) is None
+    assert visit["view"].startswith("none: no free pose reachable"), visit
+
+    runner.config = RunnerConfig(unreachable_view_free_m=0.7)
+    visit = {}
+    pose = runner._reachable_view(cand, robot, visit)
+    assert visit["view"].startswith("around the object, over its support (none: no free pose"), visit
+    assert not grid.blocked_at(pose.xy[None])[0] and pose.x < 2.5
+    assert not line_of_sight(grid, pose.xy, mug[:2], 0.25) and line_of_sight(grid, pose.xy, mug[:2], 0.7)
+    assert abs(math.remainder(pose.yaw - math.atan2(mug[1] - pose.y, mug[0] - pose.x), 2 * math.pi)) < 1e-9
+
 def test_a_confident_view_ends_the_search_only_when_no_other_object_scores_higher():
     """The visit order goes to a near cell first; a look-alike there must not end the query while
     the memory scores another object higher than that look (other views of the same object, or
