@@ -90,12 +90,13 @@ class RunnerConfig:
     # best mask), and static 42 -> 40 (path noise; docs/scenarios.md, session 43).
     stored_view_sees_object: bool = False
     # A candidate whose stored view no free pose can stand in for (candidate_goal looks at the
-    # point 1 m along the stored heading: beside a counter or a shelf that point lies inside the
-    # furniture, and the 2-D map's line of sight crosses it from every pose) is looked at facing its
-    # object instead: from the nearest free pose to the stored one, else from any side within
-    # look_within_m, else from any side with occupied cells this near the object ignored (its
-    # support, as approaches ignore 0.7 m). None: the candidate is given up ("no reachable pose
-    # sees the candidate"); the static suite gave up 9 looks at its targets so (e3fa5d4).
+    # point 1 m along the stored heading; beside a counter or a shelf that point can lie inside
+    # the furniture, where the 2-D map's line of sight from every pose crosses it) is looked at
+    # facing its object instead: from the nearest free pose to the stored one, else from any side
+    # within look_within_m, else from any side with occupied cells this near the object ignored
+    # (its support, as approaches ignore 0.7 m). None: the candidate is given up ("no reachable
+    # pose sees the candidate"), as e3fa5d4's static run gave up 9 views of its targets. Off: on
+    # static with independent queries, 43 -> 42 of 50 (+0 -1; docs/scenarios.md, session 44).
     unreachable_view_free_m: float | None = None
     approach_distance_m: float = 0.75  # already this close: just turn to face the goal
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the

@@ -405,6 +405,7 @@ def test_a_stored_view_beside_a_counter_is_replaced_by_a_view_facing_its_object(
     assert not line_of_sight(grid, pose.xy, mug[:2], 0.25) and line_of_sight(grid, pose.xy, mug[:2], 0.7)
     assert abs(math.remainder(pose.yaw - math.atan2(mug[1] - pose.y, mug[0] - pose.x), 2 * math.pi)) < 1e-9
 
+
 def test_a_confident_view_ends_the_search_only_when_no_other_object_scores_higher():
     """The visit order goes to a near cell first; a look-alike there must not end the query while
     the memory scores another object higher than that look (other views of the same object, or
