@@ -96,6 +96,8 @@ class TrainConfig:
             raise ScenarioError(f"train-encoder: unknown mask pass {self.mask_pass!r}; valid: {', '.join(sorted(MASK_PASSES))}")
         if self.tune_lr <= 0:
             raise ScenarioError(f"train-encoder: tune_lr must be > 0, got {self.tune_lr}")
+        if not 32 <= self.crop_size_px <= 512:  # the range perception.models.crop_size_px accepts
+            raise ScenarioError(f"train-encoder: crop_size_px must be in [32, 512], got {self.crop_size_px}")
 
 
 def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "plain") -> str:

@@ -31,6 +31,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--views", type=non_negative_int, default=CropDataConfig.views_per_apartment, help="views per apartment")
     p.add_argument("--detail-fraction", type=float, default=CropDataConfig.detail_fraction,
                    help="share of crops cut from each view's colour detail image (perception.detail_crops; 0 = none)")
+    p.add_argument("--crop-size", type=non_negative_int, default=d.crop_size_px,
+                   help="encoder input size in px (perception.models.crop_size_px must match the head)")
     p.add_argument("--epochs", type=non_negative_int, default=d.epochs)
     p.add_argument("--hidden", type=non_negative_int, default=d.hidden, help="hidden width of the head (0 = linear)")
     p.add_argument("--ensemble", type=non_negative_int, default=d.ensemble, help="heads trained from consecutive seeds and merged")
@@ -48,5 +50,5 @@ def run(args: argparse.Namespace) -> dict:
                                                detail_fraction=args.detail_fraction), epochs=args.epochs,
                       hidden=args.hidden, n_augment_apartments=args.augment_apartments,
                       n_mask_apartments=args.mask_apartments, mask_pass=args.mask_pass, ensemble=max(1, args.ensemble),
-                      tune_from_block=args.tune_from_block, tune_lr=args.tune_lr)
+                      tune_from_block=args.tune_from_block, tune_lr=args.tune_lr, crop_size_px=args.crop_size)
     return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -84,3 +84,8 @@ def test_tuning_moves_only_the_top_layers_and_keeps_batch_norm_statistics():
 def test_tune_from_block_outside_the_backbone_is_refused():
     with pytest.raises(ScenarioError, match="tune_from_block"):
         TrainConfig(tune_from_block=16)
+
+
+def test_a_crop_size_perception_would_refuse_is_refused_before_training():
+    with pytest.raises(ScenarioError, match="crop_size_px"):
+        TrainConfig(crop_size_px=16)
