@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Callable
 import numpy as np
 
 from falh.config import PerceptionConfig
+from falh.errors import FalhError
 from falh.models.config import DEFAULT_HEAD, ModelsConfig
 from falh.models.embedded import BACKBONE_DIM, TUNED_PREFIX, EfficientNetBackbone, MiniLMTextEncoder
 from falh.models.weights import load_npz, save_npz
@@ -96,8 +97,10 @@ class TrainConfig:
             raise ScenarioError(f"train-encoder: unknown mask pass {self.mask_pass!r}; valid: {', '.join(sorted(MASK_PASSES))}")
         if self.tune_lr <= 0:
             raise ScenarioError(f"train-encoder: tune_lr must be > 0, got {self.tune_lr}")
-        if not 32 <= self.crop_size_px <= 512:  # the range perception.models.crop_size_px accepts
-            raise ScenarioError(f"train-encoder: crop_size_px must be in [32, 512], got {self.crop_size_px}")
+        try:  # a head the perception config could not load is not worth training
+            ModelsConfig(crop_size_px=self.crop_size_px)
+        except FalhError as exc:
+            raise ScenarioError(f"train-encoder: {exc}") from exc
 
 
 def _apartment_key(cfg: TrainConfig, seed: int, training: bool, kind: str = "plain") -> str:
