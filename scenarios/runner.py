@@ -150,6 +150,12 @@ class RunnerConfig:
     close_look_cluster_m: float = 0.5  # stored masks this near a better one are the same place
     close_look_budget_s: float = 150.0
     max_candidates_visited: int = 8
+    # A look whose accepted goal lies on another object than the candidate's memory point counts
+    # as a look at that object too (max_looks_per_object). Off: a look counts only for the
+    # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
+    # object fine search had already lifted twice from other cells (dynamic/201 q8 "textbook": four
+    # looks lifted the same teddy bear), and the target's place went unvisited.
+    lifted_goal_counts_as_look: bool = False
     # When the memory's candidates give no confident match, explore again for up to this many
     # more checks: the places not seen during the query first (a moved object's new place is
     # where the memory's views are old), checking any cell that a fresh view scores above tau.
@@ -235,6 +241,13 @@ class RunnerConfig:
     # than close_up_then_within_m from it. 0 = off: close-ups from the rings.
     close_up_view_max_m: float = 0.0
     close_up_then_within_m: float = 1.2
+    # The robot ends a query standing farther than this from the chosen goal (2-D, its estimated
+    # pose to the goal's centre): approach it again on rings no wider than this, else stop at the
+    # nearest free pose. Why: the approach's third ring (1.0 m out, up to 2.0 m) and a goal centre
+    # off the object's near side left robots 1.57-1.89 m from targets found right (success asks
+    # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (close-ups with
+    # close_up_view_max_m use close_up_then_within_m instead).
+    end_within_m: float | None = None
     # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
     # close-up saw the object (goals at 0.6-1.0 m), text close-up scores ran median 0.49 (10th
     # percentile 0.25) on the target and 0.17 (90th percentile 0.31) off it; image ones 0.82 (0.53)
@@ -289,6 +302,9 @@ class RunnerConfig:
         if self.close_duel_margin < 0 or self.close_duel_max < 0 or self.close_duel_min_time_s < 0:
             raise ScenarioError(f"runner.close_duel_*: need margin, max and min time >= 0, got {self.close_duel_margin}, "
                                 f"{self.close_duel_max} and {self.close_duel_min_time_s}")
+        if self.end_within_m is not None and not self.end_within_m > self.approach_attempts[0][0]:
+            raise ScenarioError(f"runner.end_within_m: need None (off) or more than the nearest approach ring "
+                                f"({self.approach_attempts[0][0]} m), got {self.end_within_m}")
         if self.close_up_view_max_m < 0 or self.close_up_then_within_m <= 0:
             raise ScenarioError(f"runner.close_up_*: need view_max_m >= 0 (0 = off) and then_within_m > 0, got "
                                 f"{self.close_up_view_max_m} and {self.close_up_then_within_m}")
@@ -320,6 +336,8 @@ RUNNER_PRESETS = {
     "close-looks-search-bounded": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
     "stored-views-facing": lambda: RunnerConfig(stored_view_sees_object=True),
     "unreachable-views-facing": lambda: RunnerConfig(unreachable_view_free_m=0.7),
+    "lifted-looks": lambda: RunnerConfig(lifted_goal_counts_as_look=True),
+    "end-within": lambda: RunnerConfig(end_within_m=1.2),
 }
 
 
@@ -876,6 +894,11 @@ class EpisodeRunner:
             visit["goal_xyz"] = [round(float(v), 3) for v in found.goal.aabb_center]
             checked.append(found.goal.aabb_center)  # with object candidates: do not come back to it
             possible.append((found, visit))
+            if self.config.lifted_goal_counts_as_look and (
+                    cand.object_xyz is None
+                    or np.linalg.norm(found.goal.aabb_center - cand.object_xyz) > self.localizer.config.look_radius_m):
+                looked.append(np.asarray(found.goal.aabb_center, dtype=float))
+                self._looked_scores.append(float(cand.score))
         return "done"
 
     def _search_unseen(self, encoded, search_end: float, deadline: float, visited: set, checked: list,
@@ -1032,12 +1055,16 @@ class EpisodeRunner:
 
     def _end_near(self, result: FineResult, visit: dict, deadline: float) -> FineResult:
         """With close_up_view_max_m, the close-up may have left the robot at a low object's view
-        distance (2 m for one on the floor): come within reach of the goal taken."""
-        if self.config.close_up_view_max_m > 0:
+        distance (2 m for one on the floor): come within reach of the goal taken. With
+        end_within_m, a ring approach that stopped too far out does the same, on narrower rings."""
+        cfg = self.config
+        within = cfg.close_up_then_within_m if cfg.close_up_view_max_m > 0 else cfg.end_within_m
+        if within is not None:
             pose = self.session.pose()
             centre = result.goal.aabb_center
-            if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > self.config.close_up_then_within_m:
-                visit["approach_final"] = self._approach(centre, deadline)
+            if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > within:
+                visit["approach_final"] = (self._approach(centre, deadline) if cfg.close_up_view_max_m > 0
+                                           else self._approach(centre, deadline, within_m=within))
         return result
 
     def _close_up(self, found: FineResult, visit: dict, encoded, deadline: float) -> tuple[FineResult, bool]:
@@ -1310,14 +1337,16 @@ class EpisodeRunner:
                 break
         return best
 
-    def _approach(self, goal_xyz, deadline: float, view_distance_m: float | None = None) -> str:
+    def _approach(self, goal_xyz, deadline: float, view_distance_m: float | None = None,
+                  within_m: float | None = None) -> str:
         """Drive to the reachable free pose nearest the goal (at least min_view from it) with a line
         of sight to it, facing it. A ring search around the goal, not around the robot: a sofa
         cushion's straight-line approach pose is usually inside the sofa. When the map's safety
         margin keeps the robot farther than squeeze_beyond_m, the same search runs on the
         navigator's squeeze inflation (the robot radius alone): in a studio the margin closes the
         gaps between furniture that lead to the object. view_distance_m: stand at least this far
-        away, so that the camera sees the object (a low object leaves the image from close by)."""
+        away, so that the camera sees the object (a low object leaves the image from close by).
+        within_m: no ring pose farther than this (end_within_m)."""
         pose = self.session.pose()
         gx, gy = float(goal_xyz[0]), float(goal_xyz[1])
         if view_distance_m is None and math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
@@ -1326,7 +1355,7 @@ class EpisodeRunner:
         passes = (False,) if self.session.nav.squeeze_inflation_m is None else (False, True)
         outcome = ""
         for squeeze in passes:
-            status, outcome = self._approach_on_grid(gx, gy, deadline, squeeze, view_distance_m)
+            status, outcome = self._approach_on_grid(gx, gy, deadline, squeeze, view_distance_m, within_m)
             if status == "timeout":
                 break
             pose = self.session.pose()
@@ -1355,17 +1384,20 @@ class EpisodeRunner:
         return rise / math.tan(highest)
 
     def _approach_on_grid(self, gx: float, gy: float, deadline: float, squeeze: bool,
-                          view_distance_m: float | None = None) -> tuple[str, str]:
+                          view_distance_m: float | None = None, within_m: float | None = None) -> tuple[str, str]:
         """One approach: the ring poses in turn, then the nearest reachable pose; (status, text)."""
         prefix = "squeezed: " if squeeze else ""
         status, why = "unreachable", "no approach pose"
         attempts = self.config.approach_attempts
         if view_distance_m is not None:
             attempts = [(max(view_distance_m, d), r) for d, r in attempts]
+        if within_m is not None:
+            attempts = [(d, r) for d, r in attempts if d < within_m]
         for min_view, free_radius in attempts:
             grid = self.session.nav.cost_grid(squeeze)
+            widest = max(self.config.approach.max_radius_m, min_view + 1.0)
             cfg = dataclasses.replace(self.config.approach, min_view_distance_m=min_view, target_free_radius_m=free_radius,
-                                      max_radius_m=max(self.config.approach.max_radius_m, min_view + 1.0))
+                                      max_radius_m=widest if within_m is None else min(widest, within_m))
             goal = candidate_goal(grid, Pose2D(gx, gy, 0.0), self.session.pose(), look_at_xy=(gx, gy), config=cfg)
             if goal.pose is None:
                 why = goal.reason

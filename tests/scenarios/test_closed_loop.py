@@ -635,6 +635,8 @@ def test_runner_presets_are_named_configs():
     bounded = runner_preset("close-looks-search-bounded")
     assert bounded.search_unseen_budget_s == 60.0 and both.search_unseen_budget_s is None
     assert dataclasses.replace(bounded, search_unseen_budget_s=None) == both
+    assert runner_preset("lifted-looks") == RunnerConfig(lifted_goal_counts_as_look=True)
+    assert runner_preset("end-within") == RunnerConfig(end_within_m=1.2)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -822,6 +824,84 @@ def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
     assert visit["status"].startswith("navigation unreachable") and len(drives) == 1
     with pytest.raises(ScenarioError, match="view_goal_retries"):
         RunnerConfig(view_goal_retries=-1)
+
+
+def test_a_goal_lifted_on_another_object_counts_as_a_look_at_it():
+    """lifted_goal_counts_as_look: a look from one cell that lifts a goal on another object adds
+    that object to the looks max_looks_per_object counts, once; a goal on the memory's own point
+    adds nothing more, and off (the default) only the memory point counts."""
+    from types import SimpleNamespace
+
+    from falh.config import LocalizerConfig
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    teddy, book_place = np.array([-1.85, -3.1, 1.22]), np.array([-1.81, -3.25, 0.47])
+    lifted = [teddy]
+    session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False), drive_to=lambda goal, deadline: ("reached", ""),
+                              pose=lambda: Pose2D(0.0, 0.0, 0.0))
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session, runner.localizer = session, SimpleNamespace(config=LocalizerConfig())
+    runner._reachable_view = lambda cand, robot, visit: Pose2D(1.0, 1.0, 0.0)
+    runner._look_around = lambda encoded, deadline: SimpleNamespace(
+        accepted=True, score=0.32, goal=SimpleNamespace(aabb_center=lifted[0]))
+
+    def looks(config, memory_point):
+        runner.config, runner._looked_scores = config, []
+        looked, checked, possible = [], [], []
+        cand = SimpleNamespace(object_xyz=memory_point, score=0.52)
+        assert runner._check_view(cand, Pose2D(0, 0, 0), None, {}, 10.0, 20.0, looked, checked, possible) == "done"
+        assert len(runner._looked_scores) == len(looked) and len(possible) == 1
+        return looked
+
+    on = RunnerConfig(lifted_goal_counts_as_look=True)
+    assert [p.tolist() for p in looks(on, book_place)] == [book_place.tolist(), teddy.tolist()]
+    assert [p.tolist() for p in looks(RunnerConfig(), book_place)] == [book_place.tolist()]
+    assert [p.tolist() for p in looks(on, teddy + 0.1)] == [(teddy + 0.1).tolist()]  # the memory's own object
+    assert [p.tolist() for p in looks(on, None)] == [teddy.tolist()]  # a cell with no memory point
+
+
+def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_rings(monkeypatch):
+    """end_within_m: a robot left 1.9 m from the chosen goal approaches it again, on rings no
+    wider than end_within_m (the nearer rings first, none beyond it); one already within it, or
+    the option off, stays."""
+    from types import SimpleNamespace
+
+    import scenarios.runner as runner_module
+    from navigation.types import Pose2D
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    rings = []
+
+    def ring(grid, target, robot, look_at_xy, config):
+        rings.append((config.min_view_distance_m, config.max_radius_m))
+        return SimpleNamespace(pose=Pose2D(target.x - 0.5 * (config.min_view_distance_m + config.max_radius_m), target.y, 0.0),
+                               reason="")
+
+    monkeypatch.setattr(runner_module, "candidate_goal", ring)
+    at = [Pose2D(0.0, 0.0, 0.0)]
+
+    def drive_to(goal, deadline, squeeze=False):
+        at[0] = goal
+        return "reached", ""
+
+    session = SimpleNamespace(nav=SimpleNamespace(squeeze_inflation_m=None, cost_grid=lambda squeeze: None),
+                              pose=lambda: at[0], drive_to=drive_to, turn_to=lambda yaw, deadline: None)
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session = session
+    goal = SimpleNamespace(goal=SimpleNamespace(aabb_center=np.array([1.9, 0.0, 0.5])))
+
+    for config, start, moved in ((RunnerConfig(end_within_m=1.2), 0.0, True), (RunnerConfig(end_within_m=1.2), 0.9, False),
+                                 (RunnerConfig(), 0.0, False)):
+        runner.config, at[0], visit = config, Pose2D(start, 0.0, 0.0), {}
+        rings.clear()
+        assert runner._end_near(goal, visit, 100.0) is goal
+        assert ("approach_final" in visit) == moved
+        if moved:
+            assert visit["approach_final"] == "reached" and rings == [(0.45, 1.2)]
+            assert math.hypot(1.9 - at[0].x, at[0].y) <= 1.2
+    with pytest.raises(ScenarioError, match="end_within_m"):
+        RunnerConfig(end_within_m=0.4)
 
 
 def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(monkeypatch):
