@@ -248,6 +248,12 @@ class RunnerConfig:
     # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (close-ups with
     # close_up_view_max_m use close_up_then_within_m instead).
     end_within_m: float | None = None
+    # That last approach, when its narrow rings fail and the nearest free pose is still farther
+    # than end_within_m, runs again on a squeeze inflation of the robot radius plus this margin
+    # (as approach_squeeze_margin_m, for this approach alone): behind a table or a bed the map's
+    # safety margin kept the nearest free pose 1.52-1.66 m from found targets (tuning-b 408 q7,
+    # 410 q0 and q8 with end_within_m 1.2). None = off.
+    end_within_squeeze_margin_m: float | None = None
     # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
     # close-up saw the object (goals at 0.6-1.0 m), text close-up scores ran median 0.49 (10th
     # percentile 0.25) on the target and 0.17 (90th percentile 0.31) off it; image ones 0.82 (0.53)
@@ -302,6 +308,11 @@ class RunnerConfig:
         if self.close_duel_margin < 0 or self.close_duel_max < 0 or self.close_duel_min_time_s < 0:
             raise ScenarioError(f"runner.close_duel_*: need margin, max and min time >= 0, got {self.close_duel_margin}, "
                                 f"{self.close_duel_max} and {self.close_duel_min_time_s}")
+        if self.end_within_squeeze_margin_m is not None and (
+                self.end_within_m is None or self.approach_squeeze_margin_m is not None or self.end_within_squeeze_margin_m < 0):
+            raise ScenarioError(f"runner.end_within_squeeze_margin_m: need None (off) or >= 0 with end_within_m set and "
+                                f"approach_squeeze_margin_m None (that one squeezes every approach), got "
+                                f"{self.end_within_squeeze_margin_m}")
         if self.end_within_m is not None and not self.end_within_m > self.approach_attempts[0][0]:
             raise ScenarioError(f"runner.end_within_m: need None (off) or more than the nearest approach ring "
                                 f"({self.approach_attempts[0][0]} m), got {self.end_within_m}")
@@ -338,6 +349,7 @@ RUNNER_PRESETS = {
     "unreachable-views-facing": lambda: RunnerConfig(unreachable_view_free_m=0.7),
     "lifted-looks": lambda: RunnerConfig(lifted_goal_counts_as_look=True),
     "end-within": lambda: RunnerConfig(end_within_m=1.2),
+    "end-within-squeeze": lambda: RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02),
 }
 
 
@@ -862,9 +874,11 @@ class EpisodeRunner:
         """The robot's navigation limits; with approach_squeeze_margin_m, a squeeze inflation that
         only the object approaches ask for."""
         nav_config = navigator_config_for(rig_config, deterministic=self.config.deterministic)
-        if self.config.approach_squeeze_margin_m is None:
+        margin = self.config.approach_squeeze_margin_m
+        margin = self.config.end_within_squeeze_margin_m if margin is None else margin
+        if margin is None:
             return nav_config
-        return dataclasses.replace(nav_config, squeeze_margin_m=self.config.approach_squeeze_margin_m, auto_squeeze=False)
+        return dataclasses.replace(nav_config, squeeze_margin_m=margin, auto_squeeze=False)
 
     def _check_view(self, cand, pose: Pose2D, encoded, visit: dict, search_end: float, deadline: float,
                     looked: list, checked: list, possible: list) -> str:
@@ -1352,14 +1366,16 @@ class EpisodeRunner:
         if view_distance_m is None and math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
             return "already close"
-        passes = (False,) if self.session.nav.squeeze_inflation_m is None else (False, True)
+        squeezes = self.config.approach_squeeze_margin_m is not None or (
+            within_m is not None and self.config.end_within_squeeze_margin_m is not None)
+        passes = (False, True) if squeezes and self.session.nav.squeeze_inflation_m is not None else (False,)
         outcome = ""
         for squeeze in passes:
             status, outcome = self._approach_on_grid(gx, gy, deadline, squeeze, view_distance_m, within_m)
             if status == "timeout":
                 break
             pose = self.session.pose()
-            near_enough = max(self.config.squeeze_beyond_m, (view_distance_m or 0.0) + 0.3)
+            near_enough = within_m if within_m is not None else max(self.config.squeeze_beyond_m, (view_distance_m or 0.0) + 0.3)
             if status == "reached" and (squeeze == passes[-1] or math.hypot(gx - pose.x, gy - pose.y) <= near_enough):
                 return outcome
         # Not reached: the robot stays where it got to, facing the goal.

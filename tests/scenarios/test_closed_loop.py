@@ -637,6 +637,7 @@ def test_runner_presets_are_named_configs():
     assert dataclasses.replace(bounded, search_unseen_budget_s=None) == both
     assert runner_preset("lifted-looks") == RunnerConfig(lifted_goal_counts_as_look=True)
     assert runner_preset("end-within") == RunnerConfig(end_within_m=1.2)
+    assert runner_preset("end-within-squeeze") == RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -902,6 +903,54 @@ def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_r
             assert math.hypot(1.9 - at[0].x, at[0].y) <= 1.2
     with pytest.raises(ScenarioError, match="end_within_m"):
         RunnerConfig(end_within_m=0.4)
+
+
+def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
+    """end_within_squeeze_margin_m: the navigator gets a squeeze inflation, and only the approach
+    that ends a query uses it, after its narrow rings and the plain nearest pose left the robot
+    too far; every other approach stays on the plain map."""
+    from types import SimpleNamespace
+
+    from robot_sim.robot.rig import rig_preset
+    from navigation.types import Pose2D
+    from scenarios import runner as runner_module
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+    nav_config = runner._navigator_config(rig_preset("default"))
+    assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
+    drives = []  # squeeze flags
+    at = [Pose2D(0.0, 0.0, 0.0)]
+
+    def drive_to(goal, deadline, squeeze=False):
+        drives.append(squeeze)
+        at[0] = goal
+        return "reached", ""
+
+    session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=0.245,
+                                                  cost_grid=lambda squeeze=False: squeeze),
+                              drive_to=drive_to, pose=lambda: at[0], turn_to=lambda yaw, deadline: True)
+    runner.session = session
+    monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
+    # the plain map's nearest free pose is 1.6 m from the goal, the squeeze grid's 1.0 m
+    monkeypatch.setattr(runner_module, "nearest_reachable_pose",
+                        lambda grid, robot, xy, near: Pose2D(xy[0] - (1.0 if grid else 1.6), xy[1], 0.0))
+    goal = SimpleNamespace(goal=SimpleNamespace(aabb_center=np.array([3.0, 0.0, 0.5])))
+    visit = {}
+    runner._end_near(goal, visit, 100.0)
+    assert visit["approach_final"] == "squeezed: reached the nearest free pose" and drives == [False, True]
+    drives.clear()
+    at[0] = Pose2D(0.0, 0.0, 0.0)
+    assert runner._approach((3.0, 0.0, 0.5), 100.0) == "reached the nearest free pose" and drives == [False]
+    drives.clear()
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.2), Pose2D(0.0, 0.0, 0.0), {}
+    runner._end_near(goal, visit, 100.0)
+    assert visit["approach_final"] == "reached the nearest free pose" and drives == [False]
+    with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
+        RunnerConfig(end_within_squeeze_margin_m=0.02)
+    with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
+        RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02, approach_squeeze_margin_m=0.02)
 
 
 def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(monkeypatch):
