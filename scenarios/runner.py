@@ -154,7 +154,8 @@ class RunnerConfig:
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
     # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
     # object fine search had already lifted twice from other cells (dynamic/201 q8 "textbook": four
-    # looks lifted the same teddy bear), and the target's place went unvisited.
+    # looks lifted the same teddy bear), and the target's place went unvisited. Preset lifted-looks:
+    # tuning-b 33 -> 35 of 50 (+2 -0), tuning 33 -> 33 (+0 -0; session 46, docs/scenarios.md).
     lifted_goal_counts_as_look: bool = False
     # When the memory's candidates give no confident match, explore again for up to this many
     # more checks: the places not seen during the query first (a moved object's new place is
@@ -246,7 +247,9 @@ class RunnerConfig:
     # nearest free pose. Why: the approach's third ring (1.0 m out, up to 2.0 m) and a goal centre
     # off the object's near side left robots 1.57-1.89 m from targets found right (success asks
     # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (close-ups with
-    # close_up_view_max_m use close_up_then_within_m instead).
+    # close_up_view_max_m use close_up_then_within_m instead). With 1.2 (preset end-within),
+    # tuning-b 33 -> 35 of 50 (+2 -0); with the squeeze below as well, 37 (+5 -1; session 46,
+    # docs/scenarios.md). Not yet screened on tuning nor run on the reported suites.
     end_within_m: float | None = None
     # That last approach, when its narrow rings fail and the nearest free pose is still farther
     # than end_within_m, runs again on a squeeze inflation of the robot radius plus this margin
@@ -333,7 +336,8 @@ class RunnerConfig:
 # path noise drowned them; the presets let the independent-queries protocol judge them again.
 # "search-changed" searches again for places whose score rose during the query (session 39), and
 # "close-looks-search-changed" does both; "close-looks-search-bounded" also stops the search after
-# 60 sim s, which kept `falh-sim demo` within its 10 minutes (session 41).
+# 60 sim s, which kept `falh-sim demo` within its 10 minutes (session 41). "end-within",
+# "end-within-squeeze" and "lifted-looks": session 46's screens (docs/scenarios.md).
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
 _SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
 RUNNER_PRESETS = {
