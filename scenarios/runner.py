@@ -251,8 +251,9 @@ class RunnerConfig:
     # tuning-b 33 -> 35 of 50 (+2 -0); with the squeeze below as well, 37 (+5 -1; session 46,
     # docs/scenarios.md). Not yet screened on tuning nor run on the reported suites.
     end_within_m: float | None = None
-    # That last approach, when its narrow rings fail and the nearest free pose is still farther
-    # than end_within_m, runs again on a squeeze inflation of the robot radius plus this margin
+    # That last approach, when the plain map leaves the robot farther than end_within_m (no narrow
+    # ring pose and a farther nearest free pose, or a drive that stopped short), runs again on a
+    # squeeze inflation of the robot radius plus this margin
     # (as approach_squeeze_margin_m, for this approach alone): behind a table or a bed the map's
     # safety margin kept the nearest free pose 1.52-1.66 m from found targets (tuning-b 408 q7,
     # 410 q0 and q8 with end_within_m 1.2). None = off.
@@ -875,8 +876,9 @@ class EpisodeRunner:
         return record
 
     def _navigator_config(self, rig_config):
-        """The robot's navigation limits; with approach_squeeze_margin_m, a squeeze inflation that
-        only the object approaches ask for."""
+        """The robot's navigation limits; with approach_squeeze_margin_m (or
+        end_within_squeeze_margin_m), a squeeze inflation that only the object approaches (or
+        only the query's last one) ask for."""
         nav_config = navigator_config_for(rig_config, deterministic=self.config.deterministic)
         margin = self.config.approach_squeeze_margin_m
         margin = self.config.end_within_squeeze_margin_m if margin is None else margin
