@@ -154,7 +154,8 @@ class RunnerConfig:
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
     # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
     # object fine search had already lifted twice from other cells (dynamic/201 q8 "textbook": four
-    # looks lifted the same teddy bear), and the target's place went unvisited. Preset lifted-looks:
+    # looks lifted the same teddy bear), and the target's place went unvisited. The search again
+    # (search_unseen_checks) then also skips fresh cells near such a goal, as near any look. Preset lifted-looks:
     # tuning-b 33 -> 35 of 50 (+2 -0), tuning 33 -> 33 (+0 -0; session 46, docs/scenarios.md).
     lifted_goal_counts_as_look: bool = False
     # When the memory's candidates give no confident match, explore again for up to this many
@@ -317,9 +318,15 @@ class RunnerConfig:
             raise ScenarioError(f"runner.end_within_squeeze_margin_m: need None (off) or >= 0 with end_within_m set and "
                                 f"approach_squeeze_margin_m None (that one squeezes every approach), got "
                                 f"{self.end_within_squeeze_margin_m}")
-        if self.end_within_m is not None and not self.end_within_m > self.approach_attempts[0][0]:
-            raise ScenarioError(f"runner.end_within_m: need None (off) or more than the nearest approach ring "
-                                f"({self.approach_attempts[0][0]} m), got {self.end_within_m}")
+        if self.end_within_squeeze_margin_m is not None and not math.isfinite(self.end_within_squeeze_margin_m):
+            raise ScenarioError(f"runner.end_within_squeeze_margin_m: need a finite margin, got {self.end_within_squeeze_margin_m}")
+        already_close = self.approach_distance_m + 0.15  # _approach only turns to face a goal this near
+        if self.end_within_m is not None and not (math.isfinite(self.end_within_m) and self.end_within_m > already_close):
+            raise ScenarioError(f"runner.end_within_m: need None (off) or more than approach_distance_m + 0.15 "
+                                f"({already_close} m), got {self.end_within_m}")
+        if self.end_within_m is not None and self.close_up_view_max_m > 0:
+            raise ScenarioError("runner.end_within_m: close-ups with close_up_view_max_m end within "
+                                "close_up_then_within_m instead; set end_within_m to None")
         if self.close_up_view_max_m < 0 or self.close_up_then_within_m <= 0:
             raise ScenarioError(f"runner.close_up_*: need view_max_m >= 0 (0 = off) and then_within_m > 0, got "
                                 f"{self.close_up_view_max_m} and {self.close_up_then_within_m}")
@@ -755,7 +762,7 @@ class EpisodeRunner:
         outcome = QueryOutcome()
         visited: set = set()
         checked: list[np.ndarray] = []  # object points already approached (verified or not)
-        looked: list[np.ndarray] = []  # each looked-at candidate's object point, once per look
+        looked: list[np.ndarray] = []  # each look's object points: the candidate's (and, with lifted_goal_counts_as_look, its goal's)
         self._looked_scores: list[float] = []  # the coarse score of the cell each look was taken from
         visits: list[dict] = []  # what fine search saw at each candidate (for the JSONL trace)
         waits: dict = {}  # per cell, the plans that listed it behind their first stop

@@ -902,7 +902,9 @@ def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_r
             assert visit["approach_final"] == "reached" and rings == [(0.45, 1.2)]
             assert math.hypot(1.9 - at[0].x, at[0].y) <= 1.2
     with pytest.raises(ScenarioError, match="end_within_m"):
-        RunnerConfig(end_within_m=0.4)
+        RunnerConfig(end_within_m=0.8)  # _approach only turns to face a goal within 0.9 m
+    with pytest.raises(ScenarioError, match="end_within_m"):
+        RunnerConfig(end_within_m=1.2, close_up_view_max_m=2.2)
 
 
 def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
@@ -917,7 +919,7 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     runner = EpisodeRunner.__new__(EpisodeRunner)
-    runner.config = RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+    runner.config = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=0.02)
     nav_config = runner._navigator_config(rig_preset("default"))
     assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
     drives = []  # squeeze flags
@@ -933,9 +935,10 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
                               drive_to=drive_to, pose=lambda: at[0], turn_to=lambda yaw, deadline: True)
     runner.session = session
     monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
-    # the plain map's nearest free pose is 1.6 m from the goal, the squeeze grid's 1.0 m
+    # the plain map's nearest free pose is 1.1 m from the goal (beyond end_within_m, within
+    # squeeze_beyond_m), the squeeze grid's 0.95 m
     monkeypatch.setattr(runner_module, "nearest_reachable_pose",
-                        lambda grid, robot, xy, near: Pose2D(xy[0] - (1.0 if grid else 1.6), xy[1], 0.0))
+                        lambda grid, robot, xy, near: Pose2D(xy[0] - (0.95 if grid else 1.1), xy[1], 0.0))
     goal = SimpleNamespace(goal=SimpleNamespace(aabb_center=np.array([3.0, 0.0, 0.5])))
     visit = {}
     runner._end_near(goal, visit, 100.0)
@@ -944,9 +947,14 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     at[0] = Pose2D(0.0, 0.0, 0.0)
     assert runner._approach((3.0, 0.0, 0.5), 100.0) == "reached the nearest free pose" and drives == [False]
     drives.clear()
-    runner.config, at[0], visit = RunnerConfig(end_within_m=1.2), Pose2D(0.0, 0.0, 0.0), {}
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0), Pose2D(0.0, 0.0, 0.0), {}
     runner._end_near(goal, visit, 100.0)
     assert visit["approach_final"] == "reached the nearest free pose" and drives == [False]
+    drives.clear()  # a narrow ring pose inside end_within_m: no squeeze pass
+    monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=Pose2D(2.2, 0.0, 0.0), reason=""))
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=0.02), Pose2D(0.0, 0.0, 0.0), {}
+    runner._end_near(goal, visit, 100.0)
+    assert visit["approach_final"] == "reached" and drives == [False]
     with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
         RunnerConfig(end_within_squeeze_margin_m=0.02)
     with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
