@@ -1090,8 +1090,9 @@ class EpisodeRunner:
             pose = self.session.pose()
             centre = result.goal.aabb_center
             if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > within:
-                visit["approach_final"] = (self._approach(centre, deadline) if cfg.close_up_view_max_m > 0
-                                           else self._approach(centre, deadline, within_m=within))
+                # After a close-up the usual rings serve; end_within_m narrows them.
+                visit["approach_final"] = self._approach(centre, deadline,
+                                                         within_m=None if cfg.close_up_view_max_m > 0 else within)
         return result
 
     def _close_up(self, found: FineResult, visit: dict, encoded, deadline: float) -> tuple[FineResult, bool]:

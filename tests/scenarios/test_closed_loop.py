@@ -502,7 +502,7 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
         return found, xy in confirms
 
     runner._close_up = close_up
-    runner._approach = lambda xyz, deadline: approached.append(("back", *map(float, xyz[:2]))) or "reached"
+    runner._approach = lambda xyz, deadline, within_m=None: approached.append(("back", *map(float, xyz[:2]))) or "reached"
 
     def choose(margin, possible, keys, **cfg):
         approached.clear()
@@ -571,9 +571,11 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     runner._view_distance = lambda z: 2.0 if z < 0.2 else 0.9  # a floor object needs 2 m
     runner._view_distance_above = lambda z: 1.5 if z > 1.3 else 0.0  # and a shelf's top 1.5 m
     approaches: list = []
+    final_rings: list = []
 
-    def approach(xyz, deadline, view_distance_m=None):
+    def approach(xyz, deadline, view_distance_m=None, within_m=None):
         approaches.append((float(xyz[0]), view_distance_m))
+        final_rings.append(within_m)
         return "reached"
 
     runner._approach = approach
@@ -604,6 +606,7 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     visit = {}
     runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0)
     assert "approach_final" not in visit and approaches == [(3.0, None)]
+    assert final_rings[-1] is None  # after a close-up, the usual rings: close_up_then_within_m only triggers
 
     sure = fine(0.5, [3, 0, 0.8], confident=True)
     possible = [(fine(0.2, [5, 0, 0.8]), {}), (sure, {})]
