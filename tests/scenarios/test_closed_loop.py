@@ -602,11 +602,11 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     robot.x = 1.5  # 1.5 m from the goal: come within 1.2 m
     visit = {}
     assert runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0) is not None and visit["approach_final"] == "reached"
+    assert final_rings[-1] is None  # after a close-up, the usual rings: close_up_then_within_m only triggers
     robot.x = 2.5
     visit = {}
     runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0)
     assert "approach_final" not in visit and approaches == [(3.0, None)]
-    assert final_rings[-1] is None  # after a close-up, the usual rings: close_up_then_within_m only triggers
 
     sure = fine(0.5, [3, 0, 0.8], confident=True)
     possible = [(fine(0.2, [5, 0, 0.8]), {}), (sure, {})]
