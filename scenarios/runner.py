@@ -250,7 +250,8 @@ class RunnerConfig:
     # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (close-ups with
     # close_up_view_max_m use close_up_then_within_m instead). With 1.2 (preset end-within),
     # tuning-b 33 -> 35 of 50 (+2 -0); with the squeeze below as well, 37 (+5 -1, two flats run),
-    # and tuning's first two flats 15 -> 13 of 20 (+1 -3; session 46, docs/scenarios.md).
+    # and tuning's first two flats 15 -> 13 of 20 (+1 -3; session 46). With independent queries
+    # (session 47) the squeeze preset went +0 -0 on tuning and on dynamic (docs/scenarios.md).
     end_within_m: float | None = None
     # That last approach, when the plain map leaves the robot farther than end_within_m (no narrow
     # ring pose and a farther nearest free pose, or a drive that stopped short), runs again on a
