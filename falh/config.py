@@ -97,6 +97,16 @@ class PerceptionConfig:
     # text queries and kept every per-frame figure; "detail" alone gained 11 and lost per-frame
     # top-1, image and novel-mesh queries (docs/models.md, session 30). Closed loop: docs/scenarios.md.
     detail_crops: str = "average"
+    # Each mask is also encoded from copies of its crops whose pixels off the mask are dimmed to
+    # this share of their brightness, and all its crops' unit features are averaged: the box crop
+    # shows the object's support (what tells a 20 px object), the dimmed one says which of the
+    # box's things is meant (a spatula in a frying pan's box, a mug before a lamp). On the bench's
+    # tuning seeds under the D435i model, apartment-level hits of 314 name / 314 paraphrase / 328
+    # colour / 277 reference-image queries went 233 / 218 / 267 / 220 -> 241 / 226 / 272 / 224,
+    # and both halves of the seeds gained (0 and 0.2 gave about the same; greyed or blurred
+    # backgrounds less; the dimmed crops alone lost 10 name queries). None = off: one encoding
+    # per crop instead of two (docs/models.md, session 48).
+    crop_background_dim: float | None = 0.4
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -118,6 +128,9 @@ class PerceptionConfig:
         _check(self.mask_rim_px >= 0, "perception.mask_rim_px", "must be >= 0")
         _check(0.0 <= self.crop_context <= 1.0, "perception.crop_context", "must be in [0, 1]")
         _check(self.crop_context_below_px >= 0, "perception.crop_context_below_px", "must be >= 0")
+        _check(self.crop_background_dim is None or (math.isfinite(self.crop_background_dim)
+                                                    and 0.0 <= self.crop_background_dim < 1.0),
+               "perception.crop_background_dim", "must be in [0, 1) or None (off)")
         _check(self.detail_crops in DETAIL_CROPS, "perception.detail_crops", f"must be one of {', '.join(DETAIL_CROPS)}")
         _check(math.isfinite(self.depth_noise_k) and self.depth_noise_k >= 0, "perception.depth_noise_k",
                "must be a finite number >= 0 (sigma = k z^2 in metres)")
@@ -318,8 +331,8 @@ TEST_DOUBLES_PERCEPTION = PerceptionConfig(
     image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector",
     # Each flat-colour component is one whole object: nothing to join; and the colour encoder
     # describes a crop by its colours, which surroundings would only dilute, and which a detail
-    # image would only repeat at four times the render cost.
-    pair_union_max_fraction=0.0, crop_context=0.0, detail_crops="off")
+    # image would only repeat at four times the render cost; a dimmed copy only darkens them.
+    pair_union_max_fraction=0.0, crop_context=0.0, detail_crops="off", crop_background_dim=None)
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
@@ -345,9 +358,12 @@ PRESETS: dict[str, FalhConfig] = {
     # Crops from the 424x240 colour alone (perception.detail_crops off), as before session 30:
     # no detail image is rendered.
     "plain-crops": FalhConfig(perception=PerceptionConfig(detail_crops="off")),
-    # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
+    # Box crops only (perception.crop_background_dim off), the default before session 48: one
+    # encoding per crop. Reproduces the figures of record up to e3fa5d4.
+    "box-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=None)),
+    # For slow machines: fewer masks per frame, one encoding per crop, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
-        perception=PerceptionConfig(max_masks_per_frame=16),
+        perception=PerceptionConfig(max_masks_per_frame=16, crop_background_dim=None),
         memory=MemoryConfig(yaw_bins=4),
         fine_search=FineSearchConfig(lift=LiftConfig(max_points=2000)),
     ),

@@ -41,6 +41,19 @@ def tight_crop(rgb: np.ndarray, mask: np.ndarray, context: float = 0.0, context_
     return np.ascontiguousarray(rgb[y0:y1, x0:x1])
 
 
+def dimmed_crop(rgb: np.ndarray, mask: np.ndarray, dim: float, context: float = 0.0, context_below_px: int = 0,
+                scale: int = 1) -> np.ndarray:
+    """tight_crop with the box's pixels off the mask scaled by dim: the same surroundings, darker,
+    so the encoder is told which of the box's things the mask is."""
+    crop = tight_crop(rgb, mask, context, context_below_px, scale).astype(np.float32)
+    x0, y0, x1, y1 = crop_box(mask, context, context_below_px)
+    on_mask = mask[y0:y1, x0:x1]
+    if scale > 1:
+        on_mask = np.repeat(np.repeat(on_mask, scale, axis=0), scale, axis=1)
+    crop[~on_mask] *= dim
+    return crop.astype(rgb.dtype)
+
+
 def box_to_pixels(box: np.ndarray, shape: tuple[int, int]) -> tuple[int, int, int, int]:
     """Round a float box to integer pixel bounds clipped to the image (may come out empty)."""
     height, width = shape

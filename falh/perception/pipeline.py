@@ -12,7 +12,7 @@ import numpy as np
 from falh.config import PerceptionConfig
 from falh.errors import FalhError
 from falh.frames import RGBDFrame
-from falh.perception.crops import tight_crop
+from falh.perception.crops import dimmed_crop, tight_crop
 from falh.perception.interfaces import (
     BOX_PROPOSERS,
     BOX_SEGMENTERS,
@@ -84,12 +84,17 @@ class PerceptionPipeline:
     def feature_dim(self) -> int:
         return self.image_encoder.dim
 
-    def crops(self, frame: RGBDFrame, masks: np.ndarray, detail: bool = False) -> list[np.ndarray]:
+    def crops(self, frame: RGBDFrame, masks: np.ndarray, detail: bool = False, dimmed: bool = False) -> list[np.ndarray]:
         """What the encoder sees of each mask (the head's training cuts its mask pass this way too);
-        detail cuts the same boxes from the frame's detail image."""
+        detail cuts the same boxes from the frame's detail image; dimmed darkens each box's pixels
+        off its mask (perception.crop_background_dim)."""
         cfg = self.config
         context = cfg.crop_context if cfg.depth_noise_k == 0 else 0.0
         rgb, scale = (frame.rgb_detail, frame.detail_scale) if detail else (frame.rgb, 1)
+        if dimmed:
+            if cfg.crop_background_dim is None:
+                raise FalhError("dimmed crops asked for with perception.crop_background_dim off")
+            return [dimmed_crop(rgb, m, cfg.crop_background_dim, context, cfg.crop_context_below_px, scale) for m in masks]
         return [tight_crop(rgb, m, context, cfg.crop_context_below_px, scale) for m in masks]
 
     def _encode_crops(self, crops: list[np.ndarray]) -> np.ndarray:
@@ -98,15 +103,17 @@ class PerceptionPipeline:
 
     def encode_masks(self, frame: RGBDFrame, masks: np.ndarray) -> np.ndarray:
         mode = self.config.detail_crops if frame.rgb_detail is not None else "off"
-        if mode == "detail":
-            features = self._encode_crops(self.crops(frame, masks, detail=True))
-        else:
-            features = self._encode_crops(self.crops(frame, masks))
-        if mode == "average" and len(masks):
+        sources = {"off": (False,), "detail": (True,), "average": (False, True)}[mode]
+        dims = (False,) if self.config.crop_background_dim is None else (False, True)
+        features = None
+        for dimmed in dims:
+            for detail in sources:
+                one = self._encode_crops(self.crops(frame, masks, detail=detail, dimmed=dimmed))
+                features = one if features is None else features + one
+        if len(sources) * len(dims) > 1 and len(masks):
             # The encoders' features are unit vectors: their mean, renormalised, is the direction
-            # both crops agree on.
-            mean = features + self._encode_crops(self.crops(frame, masks, detail=True))
-            features = (mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)).astype(np.float32)
+            # all the crops agree on.
+            features = (features / np.maximum(np.linalg.norm(features, axis=1, keepdims=True), 1e-12)).astype(np.float32)
         priors = self.object_priors(frame, masks)
         return features if priors is None else (features * priors[:, None]).astype(np.float32)
 

@@ -244,3 +244,52 @@ def test_detail_crops_cut_the_same_box_from_the_detail_image():
         assert np.allclose(pipeline.encode_masks(two_objects(), masks), [[1.0, 0, 0, 0]]), mode
     with pytest.raises(FalhError, match="detail_crops"):
         dataclasses.replace(TEST_DOUBLES_PERCEPTION, detail_crops="both")
+
+
+def test_dimmed_crops_darken_only_the_box_pixels_off_the_mask():
+    from falh.perception.crops import dimmed_crop, tight_crop
+
+    rgb = np.full((H, W, 3), 200, np.uint8)
+    mask = rect(10, 20, 30, 40)
+    mask[20:25, 10:15] = False  # a notch: the box's corner lies off the mask
+    crop = dimmed_crop(rgb, mask, 0.4)
+    assert crop.shape == tight_crop(rgb, mask).shape and crop.dtype == np.uint8
+    assert (crop[:5, :5] == 80).all() and (crop[5:, :] == 200).all() and (crop[:, 5:] == 200).all()
+    detail = np.repeat(np.repeat(rgb, 2, axis=0), 2, axis=1)
+    big = dimmed_crop(detail, mask, 0.4, scale=2)
+    assert big.shape == (40, 40, 3) and (big[:10, :10] == 80).all() and (big[10:, :] == 200).all()
+
+
+def test_masks_are_encoded_from_their_box_and_dimmed_crops_averaged():
+    import pytest
+
+    from falh.errors import FalhError
+
+    class Spy:
+        """Dimmed crops (a dark corner) and box crops get orthogonal features, as do plain and detail."""
+        dim = 4
+
+        def encode_images(self, crops):
+            out = np.zeros((len(crops), 4), np.float32)
+            for i, c in enumerate(crops):
+                out[i, (c.shape[0] != 20) + 2 * (c[0, 0, 0] < 100)] = 1.0
+            return out
+
+    frame = two_objects()
+    frame = dataclasses.replace(frame, rgb=np.full_like(frame.rgb, 200))
+    frame = dataclasses.replace(frame, rgb_detail=np.repeat(np.repeat(frame.rgb, 2, axis=0), 2, axis=1))
+    mask = rect(10, 20, 30, 40)
+    mask[20:25, 10:15] = False
+    half = 0.5 ** 0.5
+    expect = {("off", None): [1.0, 0, 0, 0], ("average", None): [half, half, 0, 0],
+              ("off", 0.4): [half, 0, half, 0], ("detail", 0.4): [0, half, 0, half], ("average", 0.4): [0.5] * 4}
+    for (mode, dim), feature in expect.items():
+        cfg = dataclasses.replace(TEST_DOUBLES_PERCEPTION, depth_noise_k=0.01, detail_crops=mode, crop_background_dim=dim)
+        pipeline = PerceptionPipeline(cfg, None, None, None, Spy())
+        assert np.allclose(pipeline.encode_masks(frame, mask[None]), [feature]), (mode, dim)
+    off = PerceptionPipeline(dataclasses.replace(TEST_DOUBLES_PERCEPTION, crop_background_dim=None), None, None, None, Spy())
+    with pytest.raises(FalhError, match="crop_background_dim"):
+        off.crops(frame, mask[None], dimmed=True)
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(FalhError, match="crop_background_dim"):
+            dataclasses.replace(TEST_DOUBLES_PERCEPTION, crop_background_dim=bad)
