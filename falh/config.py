@@ -103,9 +103,9 @@ class PerceptionConfig:
     # box's things is meant (a spatula in a frying pan's box, a mug before a lamp). On the bench's
     # tuning seeds under the D435i model, apartment-level hits of 314 name / 314 paraphrase / 328
     # colour / 277 reference-image queries went 233 / 218 / 267 / 220 -> 241 / 226 / 272 / 224,
-    # and both halves of the seeds gained (0 and 0.2 gave about the same; greyed or blurred
-    # backgrounds less; the dimmed crops alone lost 10 name queries). None = off: one encoding
-    # per crop instead of two (docs/models.md, session 48).
+    # name, paraphrase and image queries gaining in both halves of the seeds (0 and 0.2 gave about
+    # the same, grey or blurred backgrounds less, the dimmed crops alone lost 10 name queries).
+    # None = off: one encoding per crop instead of two (docs/models.md, session 48).
     crop_background_dim: float | None = 0.4
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
