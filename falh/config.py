@@ -101,12 +101,12 @@ class PerceptionConfig:
     # this share of their brightness, and all its crops' unit features are averaged: the box crop
     # shows the object's support (what tells a 20 px object), the dimmed one says which of the
     # box's things is meant (a spatula in a frying pan's box, a mug before a lamp). On the bench's
-    # tuning seeds under the D435i model, apartment-level hits of 314 name / 314 paraphrase / 328
-    # colour / 277 reference-image queries went 233 / 218 / 267 / 220 -> 241 / 226 / 272 / 224,
-    # name, paraphrase and image queries gaining in both halves of the seeds (0 and 0.2 gave about
-    # the same, grey or blurred backgrounds less, the dimmed crops alone lost 10 name queries).
-    # None = off: one encoding per crop instead of two (docs/models.md, session 48).
-    crop_background_dim: float | None = 0.4
+    # tuning seeds under the D435i model 0.4 raised apartment-level hits of 314 name / 314
+    # paraphrase / 328 colour / 277 reference-image queries from 233 / 218 / 267 / 220 to
+    # 241 / 226 / 272 / 224. The closed loop did not follow (static 0.84 -> 0.82, dynamic 0.74 ->
+    # 0.72, session 48), for a second encoding per crop, so it is off (None); preset dimmed-crops
+    # turns it on (docs/models.md and docs/scenarios.md, session 48).
+    crop_background_dim: float | None = None
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
     # ~10-20 masks per indoor frame is typical; 32 bounds memory and encoder time per frame
@@ -331,8 +331,8 @@ TEST_DOUBLES_PERCEPTION = PerceptionConfig(
     image_encoder="test-color-encoder", text_encoder="test-color-text-encoder", detector="test-color-detector",
     # Each flat-colour component is one whole object: nothing to join; and the colour encoder
     # describes a crop by its colours, which surroundings would only dilute, and which a detail
-    # image would only repeat at four times the render cost; a dimmed copy only darkens them.
-    pair_union_max_fraction=0.0, crop_context=0.0, detail_crops="off", crop_background_dim=None)
+    # image would only repeat at four times the render cost.
+    pair_union_max_fraction=0.0, crop_context=0.0, detail_crops="off")
 
 PRESETS: dict[str, FalhConfig] = {
     "default": FalhConfig(),
@@ -358,12 +358,12 @@ PRESETS: dict[str, FalhConfig] = {
     # Crops from the 424x240 colour alone (perception.detail_crops off), as before session 30:
     # no detail image is rendered.
     "plain-crops": FalhConfig(perception=PerceptionConfig(detail_crops="off")),
-    # Box crops only (perception.crop_background_dim off), the default before session 48: one
-    # encoding per crop. Reproduces the figures of record up to e3fa5d4.
-    "box-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=None)),
-    # For slow machines: fewer masks per frame, one encoding per crop, 4 yaw bins, lighter lifting.
+    # Each mask also encoded from its crops with the background dimmed to 0.4, features averaged
+    # (perception.crop_background_dim): better bench retrieval, no closed-loop gain (session 48).
+    "dimmed-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=0.4)),
+    # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
-        perception=PerceptionConfig(max_masks_per_frame=16, crop_background_dim=None),
+        perception=PerceptionConfig(max_masks_per_frame=16),
         memory=MemoryConfig(yaw_bins=4),
         fine_search=FineSearchConfig(lift=LiftConfig(max_points=2000)),
     ),
