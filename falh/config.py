@@ -103,7 +103,7 @@ class PerceptionConfig:
     # box's things is meant (a spatula in a frying pan's box, a mug before a lamp). On the bench's
     # tuning seeds under the D435i model 0.4 raised apartment-level hits of 314 name / 314
     # paraphrase / 328 colour / 277 reference-image queries from 233 / 218 / 267 / 220 to
-    # 241 / 226 / 272 / 224. The closed loop did not follow (static 0.84 -> 0.82, dynamic 0.74 ->
+    # 241 / 226 / 272 / 224. The closed loop did not follow (static 0.84 -> 0.80, dynamic 0.74 ->
     # 0.72, session 48), for a second encoding per crop, so it is off (None); preset dimmed-crops
     # turns it on (docs/models.md and docs/scenarios.md, session 48).
     crop_background_dim: float | None = None
