@@ -104,8 +104,8 @@ class PerceptionConfig:
     # tuning seeds under the D435i model 0.4 raised apartment-level hits of 314 name / 314
     # paraphrase / 328 colour / 277 reference-image queries from 233 / 218 / 267 / 220 to
     # 241 / 226 / 272 / 224. The closed loop did not follow (static 0.84 -> 0.80, dynamic 0.74 ->
-    # 0.72, session 48), for a second encoding per crop, so it is off (None); preset dimmed-crops
-    # turns it on (docs/models.md and docs/scenarios.md, session 48).
+    # 0.72, tuning-b 0.66 -> 0.74: +10 -9 in 150 queries, session 48), and each crop is encoded
+    # twice, so it is off (None); preset dimmed-crops turns it on (docs/models.md, docs/scenarios.md).
     crop_background_dim: float | None = None
     # Masks under 64 px (8x8) give crops too small for a 224 px encoder to describe.
     min_mask_area_px: int = 64
