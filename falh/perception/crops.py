@@ -31,22 +31,28 @@ def crop_box(mask: np.ndarray, context: float = 0.0, context_below_px: int = 0) 
     return x0, y0, x1, y1
 
 
+def _checked_box(rgb: np.ndarray, mask: np.ndarray, context: float, context_below_px: int,
+                 scale: int) -> tuple[int, int, int, int]:
+    """The mask's crop_box (mask pixels), once rgb is known to be the view at scale x its size."""
+    if rgb.shape[:2] != (scale * mask.shape[0], scale * mask.shape[1]):
+        raise FalhError(f"crop source {rgb.shape[:2]} is not {scale} x the mask's {mask.shape}")
+    return crop_box(mask, context, context_below_px)
+
+
 def tight_crop(rgb: np.ndarray, mask: np.ndarray, context: float = 0.0, context_below_px: int = 0,
                scale: int = 1) -> np.ndarray:
     """The mask's crop_box cut from rgb, which may be the same view at `scale` times the mask's
     size (a detail image: the same box, more pixels)."""
-    x0, y0, x1, y1 = (scale * v for v in crop_box(mask, context, context_below_px))
-    if rgb.shape[:2] != (scale * mask.shape[0], scale * mask.shape[1]):
-        raise FalhError(f"crop source {rgb.shape[:2]} is not {scale} x the mask's {mask.shape}")
-    return np.ascontiguousarray(rgb[y0:y1, x0:x1])
+    x0, y0, x1, y1 = _checked_box(rgb, mask, context, context_below_px, scale)
+    return np.ascontiguousarray(rgb[scale * y0:scale * y1, scale * x0:scale * x1])
 
 
 def dimmed_crop(rgb: np.ndarray, mask: np.ndarray, dim: float, context: float = 0.0, context_below_px: int = 0,
                 scale: int = 1) -> np.ndarray:
     """tight_crop with the box's pixels off the mask scaled by dim: the same surroundings, darker,
     so the encoder is told which of the box's things the mask is."""
-    crop = tight_crop(rgb, mask, context, context_below_px, scale).astype(np.float32)
-    x0, y0, x1, y1 = crop_box(mask, context, context_below_px)
+    x0, y0, x1, y1 = _checked_box(rgb, mask, context, context_below_px, scale)
+    crop = rgb[scale * y0:scale * y1, scale * x0:scale * x1].astype(np.float32)
     on_mask = mask[y0:y1, x0:x1]
     if scale > 1:
         on_mask = np.repeat(np.repeat(on_mask, scale, axis=0), scale, axis=1)
