@@ -361,6 +361,13 @@ PRESETS: dict[str, FalhConfig] = {
     # Each mask also encoded from its crops with the background dimmed to 0.4, features averaged
     # (perception.crop_background_dim): better bench retrieval, no closed-loop gain (session 48).
     "dimmed-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=0.4)),
+    # Ablation only, never reported: the simulator's instance masks of movable objects in place of
+    # both pathways' segmenters (backends registered by scenarios/oracle.py, which hands them each
+    # frame's truth), so what the closed loop still loses is the encoder's and the search's. No
+    # fragment unions: the oracle's masks are never fragments.
+    "oracle-masks": FalhConfig(perception=PerceptionConfig(
+        box_proposer="oracle-sim-boxes", box_segmenter="oracle-sim-box-masks", full_segmenter="oracle-sim-seg",
+        pair_union_max_fraction=0.0)),
     # For slow machines: fewer masks per frame, 4 yaw bins, lighter lifting.
     "fast": FalhConfig(
         perception=PerceptionConfig(max_masks_per_frame=16),

@@ -42,6 +42,7 @@ from robot_sim.errors import SimError
 from robot_sim.robot.rig import Rig, rig_preset
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
+from scenarios.oracle import oracle_frame, uses_oracle
 from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb
 from scenarios.orphans import exit_with_parent
 from scenarios.reference_images import render_reference
@@ -438,6 +439,7 @@ class EpisodeRunner:
         self._last_falh_frame: tuple | None = None  # (camera frame, its RGBDFrame)
         self._last_submitted = None  # the camera frame last handed to the memory
         self._detail = False  # whether perceived frames carry the camera's detail image (_rig_config)
+        self._oracle = False  # whether perception uses the simulator's instance masks (_rig_config; ablations)
 
     # ---- set-up -----------------------------------------------------------------------------
     def _check_events(self, apt) -> None:
@@ -480,13 +482,18 @@ class EpisodeRunner:
                 log.close()
 
     def _rig_config(self):
-        """The scenario's robot, with a colour detail image when FALH's perception asks for one."""
+        """The scenario's robot, with a colour detail image when FALH's perception asks for one,
+        and the segmentation buffer when it names an oracle backend (an ablation)."""
         s = self.scenario
         rig_cfg = rig_preset(s.robot_preset, seed=s.world.seed)
-        self._detail = falh_preset(s.falh_preset).perception.detail_crops != "off" and rig_cfg.camera_enabled
+        perception = falh_preset(s.falh_preset).perception
+        self._detail = perception.detail_crops != "off" and rig_cfg.camera_enabled
         if self._detail and rig_cfg.camera.detail_scale == 1:
             rig_cfg = dataclasses.replace(rig_cfg, camera=dataclasses.replace(rig_cfg.camera,
                                                                               detail_scale=self.config.detail_scale))
+        self._oracle = uses_oracle(perception) and rig_cfg.camera_enabled
+        if self._oracle:
+            rig_cfg = dataclasses.replace(rig_cfg, camera=dataclasses.replace(rig_cfg.camera, segmentation=True))
         return rig_cfg
 
     def _run(self, apt, rig, log: _Logger, wall0: float) -> EpisodeResult:
@@ -511,7 +518,9 @@ class EpisodeRunner:
             log.rl.log_apartment(log.rec, apt)
             log.rl.log_objects(log.rec, apt.registry)
         with contextlib.ExitStack() as stack:
-            if self.config.perception_process:
+            # Oracle backends read the simulator's truth, which a spawned perception child cannot
+            # register or see: an oracle ablation perceives in this process.
+            if self.config.perception_process and not self._oracle:
                 perceive = stack.enter_context(PerceptionProcess(cfg.perception))
                 thread = MemoryThread(memory, perceive, ordered=self.config.deterministic)
             else:
@@ -1231,7 +1240,10 @@ class EpisodeRunner:
         last = self._last_falh_frame
         if last is None or last[0] is not frame:
             detail = self.session.rig.detail_image(frame) if self._detail else None
-            last = self._last_falh_frame = (frame, _rgbd(frame, detail))
+            falh_frame = _rgbd(frame, detail)
+            if self._oracle:
+                falh_frame = oracle_frame(falh_frame, frame.seg_ground_truth, self.apt.object_body_ids)
+            last = self._last_falh_frame = (frame, falh_frame)
         return last[1]
 
     def _reachable_view(self, cand, robot: Pose2D, visit: dict) -> Pose2D | None:

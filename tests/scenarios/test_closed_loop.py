@@ -288,6 +288,40 @@ def test_detail_crops_give_every_perceived_frame_the_cameras_detail_image(monkey
     assert len(seen) > 5 and {scale for _, scale in seen} == {3}
 
 
+def test_oracle_masks_perceive_only_the_registrys_objects_in_this_process(monkeypatch):
+    """An oracle ablation (perception naming the oracle backends): the camera renders its
+    segmentation, every perceived frame carries the instance image of movable objects only, and
+    perception runs in this process even when a child process is asked for."""
+    import dataclasses
+
+    from falh.config import preset
+    from scenarios import runner as runner_module
+    from scenarios.oracle import OracleFrame
+
+    oracle = preset("oracle-masks").perception
+    with_oracle = lambda name: dataclasses.replace(preset(name), perception=dataclasses.replace(  # noqa: E731
+        preset(name).perception, box_proposer=oracle.box_proposer, box_segmenter=oracle.box_segmenter,
+        full_segmenter=oracle.full_segmenter))
+    monkeypatch.setattr(runner_module, "falh_preset", with_oracle)
+    seen = []
+    plain_oracle_frame = runner_module.oracle_frame
+
+    def spy(frame, body_ids, object_bodies):
+        out = plain_oracle_frame(frame, body_ids, object_bodies)
+        seen.append((set(np.unique(out.instance_ids)) - {-1}, set(object_bodies), set(np.unique(body_ids)) - {-1}))
+        return out
+
+    monkeypatch.setattr(runner_module, "oracle_frame", spy)
+    spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
+    runner = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(perception_process=True))
+    (rec,) = runner.run().records
+    assert rec["reason"] and isinstance(runner._last_falh_frame[1], OracleFrame)
+    assert len(seen) > 5
+    assert all(kept <= objects and kept == (in_view & objects) for kept, objects, in_view in seen)
+    assert any(in_view - objects for _, objects, in_view in seen), "no furniture or wall was ever in view"
+    assert runner.thread.synchronous, "the oracle's memory thread should perceive in this process"
+
+
 def test_far_candidates_are_looked_at_from_closer():
     """look_within_m: a candidate whose object the memory saw from farther away is looked at from
     look_from_m (or from where the camera sees a low object), facing it; visits say which."""

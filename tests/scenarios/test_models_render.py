@@ -14,7 +14,10 @@ from falh.config import EMBEDDED_PERCEPTION  # noqa: E402
 from falh.perception import DETECTORS, FULL_SEGMENTERS, IMAGE_ENCODERS, TEXT_ENCODERS  # noqa: E402
 from robot_sim.world import ApartmentConfig, build_apartment  # noqa: E402
 from scenarios.encoder_data import BENCH_SEEDS, instance_boxes  # noqa: E402
-from scenarios.oracle import ORACLE_NAME  # noqa: E402
+from falh.config import preset  # noqa: E402
+from falh.errors import FalhError  # noqa: E402
+from falh.perception import PerceptionPipeline  # noqa: E402
+from scenarios.oracle import ORACLE_NAME, oracle_frame  # noqa: E402
 from scenarios.sim_views import ViewConfig, camera_pose, render_view  # noqa: E402
 
 
@@ -65,7 +68,22 @@ def test_detector_confidence_is_calibrated(mug_views):
 def test_oracle_segmenter_returns_instance_masks(mug_views):
     oracle = FULL_SEGMENTERS.create(ORACLE_NAME, EMBEDDED_PERCEPTION)
     view, body, objects = mug_views["blue"]
-    frame = view.frame()
-    oracle.provide(frame, view.body_ids, objects)
-    masks = oracle.segment(frame).masks
+    masks = oracle.segment(oracle_frame(view.frame(), view.body_ids, objects)).masks
     assert any(np.array_equal(m, view.body_ids == body) for m in masks)
+    with pytest.raises(FalhError, match="no instance image"):
+        oracle.segment(view.frame())  # a plain frame: never a silent empty result
+
+
+def test_oracle_masks_preset_perceives_exactly_the_objects_in_view(mug_views):
+    """Both pathways (boxes refined by the box segmenter, full-image masks) give the instance
+    masks of movable objects only: furniture, walls and floor get none."""
+    view, body, objects = mug_views["red"]
+    frame = oracle_frame(view.frame(), view.body_ids, objects)
+    cfg = preset("oracle-masks").perception
+    result = PerceptionPipeline.from_config(cfg)(frame)
+    in_view = [b for b in np.unique(view.body_ids) if b in objects and (view.body_ids == b).sum() >= cfg.min_mask_area_px]
+    assert len(result.masks) == len(in_view) >= 1 and len(result.features) == len(in_view)
+    for b in in_view:
+        truth = view.body_ids == b
+        assert any((m & truth).sum() >= 0.95 * truth.sum() and (m & ~truth).sum() <= 0.1 * truth.sum()
+                   for m in result.masks), f"body {b} has no mask of its own"
