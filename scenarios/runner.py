@@ -42,8 +42,8 @@ from robot_sim.errors import SimError
 from robot_sim.robot.rig import Rig, rig_preset
 from robot_sim.world import ApartmentConfig, build_apartment
 from scenarios.errors import ScenarioError
-from scenarios.oracle import oracle_frame, uses_oracle
 from scenarios.metrics import MeasureSet, QueryOutcome, QueryTruth, geodesic_to_targets, memory_rank_of_target, point_to_aabb
+from scenarios.oracle import oracle_frame, uses_oracle
 from scenarios.orphans import exit_with_parent
 from scenarios.reference_images import render_reference
 from scenarios.session import KeyframePolicy, RobotSession, navigator_config_for

@@ -87,3 +87,10 @@ def test_oracle_masks_preset_perceives_exactly_the_objects_in_view(mug_views):
         truth = view.body_ids == b
         assert any((m & truth).sum() >= 0.95 * truth.sum() and (m & ~truth).sum() <= 0.1 * truth.sum()
                    for m in result.masks), f"body {b} has no mask of its own"
+
+
+def test_only_the_named_oracle_preset_uses_ground_truth_masks():
+    from falh.config import PRESETS
+    from scenarios.oracle import uses_oracle
+
+    assert [name for name, cfg in PRESETS.items() if uses_oracle(cfg.perception)] == ["oracle-masks"]
