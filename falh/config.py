@@ -68,6 +68,12 @@ class PerceptionConfig:
     # 0 = off. The unions come after the merged masks and within max_masks_per_frame.
     pair_union_max_fraction: float = 0.03
     pair_union_gap_px: int = 1
+    # Object trims: after equation (1), a mask whose pixels the full-image segmenter's objectness
+    # map calls structure in at least this share (a cup merged with the shelf board it stands
+    # on, by depth or by colour) is also proposed cut down to its object pixels, each connected
+    # piece as a mask; box masks take precedence in the merge, so a finer full-image mask inside
+    # a merged box mask never survives it. Needs a segmenter with an objectness map. 0 = off.
+    object_trim_min_cut: float = 0.0
     # Masks grow by this many pixels into neighbouring pixels without depth. A D435i voids the
     # pixels on both sides of every depth jump and the stereo shadow beside each object, so a mask
     # of valid depth misses an object's rim: ~21 % of a target's pixels on the simulator's D435i
@@ -123,6 +129,7 @@ class PerceptionConfig:
         _check(self.depth_median_px in (0, 3, 5), "perception.depth_median_px", "must be 0 (off), 3 or 5 (OpenCV's float median)")
         _check(0.0 <= self.pair_union_max_fraction <= 1.0, "perception.pair_union_max_fraction", "must be in [0, 1]")
         _check(self.pair_union_gap_px >= 0, "perception.pair_union_gap_px", "must be >= 0")
+        _check(0.0 <= self.object_trim_min_cut < 1.0, "perception.object_trim_min_cut", "must be in [0, 1)")
         _check(self.max_masks_per_frame >= 1, "perception.max_masks_per_frame", "must be >= 1")
         _check(self.mask_hole_grow_px >= 0, "perception.mask_hole_grow_px", "must be >= 0")
         _check(self.mask_rim_px >= 0, "perception.mask_rim_px", "must be >= 0")
@@ -361,6 +368,9 @@ PRESETS: dict[str, FalhConfig] = {
     # Each mask also encoded from its crops with the background dimmed to 0.4, features averaged
     # (perception.crop_background_dim): better bench retrieval, no closed-loop gain (session 48).
     "dimmed-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=0.4)),
+    # Merged masks also proposed cut down to the objectness map's object pixels
+    # (perception.object_trim_min_cut), session 50.
+    "object-trims": FalhConfig(perception=PerceptionConfig(object_trim_min_cut=0.3)),
     # Ablation only, never reported: the simulator's instance masks of movable objects in place of
     # both pathways' segmenters (backends registered by scenarios/oracle.py, which hands them each
     # frame's truth), so what the closed loop still loses is the encoder's and the search's. No

@@ -26,6 +26,7 @@ _KERNEL3 = np.ones((3, 3), np.uint8)
 SOURCE_BOX = "box"
 SOURCE_FULL = "full"
 SOURCE_PAIR = "pair"  # the union of two adjacent merged masks
+SOURCE_TRIM = "trim"  # a merged mask cut down to its object pixels
 
 
 @dataclass(frozen=True)
@@ -165,6 +166,46 @@ def add_adjacent_unions(merged: MergedMasks, config: PerceptionConfig) -> Merged
     if not unions:
         return merged
     return MergedMasks(np.concatenate([merged.masks, np.stack(unions)]), merged.sources + (SOURCE_PAIR,) * len(unions),
+                       np.concatenate([merged.scores, np.asarray(scores, np.float64)]))
+
+
+def add_object_trims(merged: MergedMasks, object_prob: np.ndarray, threshold: float, config: PerceptionConfig) -> MergedMasks:
+    """Each merged mask that the objectness map calls structure in at least
+    config.object_trim_min_cut of its pixels, also proposed as the connected pieces of its pixels
+    above threshold (a piece that repeats a kept mask, by IoU, is not added). A piece scores half
+    its mask's score, so it ranks after the masks of equation (1)."""
+    room = config.max_masks_per_frame - len(merged.masks)
+    if config.object_trim_min_cut <= 0 or room <= 0 or not len(merged.masks):
+        return merged
+    objects = object_prob > threshold
+    boxed = [_Boxed(m) for m in merged.masks]
+    trims: list[np.ndarray] = []
+    scores: list[float] = []
+    for mask, box, score in zip(merged.masks, boxed, merged.scores):
+        y0, y1, x0, x1 = box.box
+        kept = mask[y0:y1, x0:x1] & objects[y0:y1, x0:x1]
+        n = int(np.count_nonzero(kept))
+        if n < config.min_mask_area_px or n > (1.0 - config.object_trim_min_cut) * box.area:
+            continue
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(kept.astype(np.uint8), connectivity=4)
+        for label in range(1, count):
+            if stats[label, cv2.CC_STAT_AREA] < config.min_mask_area_px:
+                continue
+            piece = np.zeros_like(mask)
+            piece[y0:y1, x0:x1] = labels == label
+            piece_boxed = _Boxed(piece)
+            if any(piece_boxed.iou(other) >= config.merge_iou_threshold for other in boxed):
+                continue
+            boxed.append(piece_boxed)
+            trims.append(piece)
+            scores.append(0.5 * float(score))
+            if len(trims) == room:
+                break
+        if len(trims) == room:
+            break
+    if not trims:
+        return merged
+    return MergedMasks(np.concatenate([merged.masks, np.stack(trims)]), merged.sources + (SOURCE_TRIM,) * len(trims),
                        np.concatenate([merged.scores, np.asarray(scores, np.float64)]))
 
 

@@ -25,8 +25,8 @@ from falh.perception.interfaces import (
     check_features,
     check_masks,
 )
-from falh.perception.merge import (add_adjacent_unions, extend_over_image_rim, grow_into_depth_holes, mean_over_masks,
-                                   merge_masks)
+from falh.perception.merge import (add_adjacent_unions, add_object_trims, extend_over_image_rim, grow_into_depth_holes,
+                                   mean_over_masks, merge_masks)
 
 
 def median_filtered_depth(frame: RGBDFrame, size: int) -> RGBDFrame:
@@ -65,6 +65,9 @@ class PerceptionPipeline:
         self.box_segmenter = box_segmenter
         self.full_segmenter = full_segmenter
         self.image_encoder = image_encoder
+        if config.object_trim_min_cut > 0 and getattr(full_segmenter, "object_map", None) is None:  # optional capability
+            raise FalhError(f"perception.object_trim_min_cut needs a full-image segmenter with an objectness map; "
+                            f"{config.full_segmenter!r} has none")
         # The last frame's result: fine search, its detector and the memory thread often perceive
         # the same frame one after another, and segmenting + encoding it is most of their cost.
         self._last: tuple[RGBDFrame, PerceptionResult] | None = None
@@ -165,6 +168,9 @@ class PerceptionPipeline:
         full = self.full_segmenter.segment(frame)
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
         merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
+        if self.config.object_trim_min_cut > 0:
+            merged = add_object_trims(merged, self.full_segmenter.object_map(frame), self.config.models.objectness_threshold,
+                                      self.config)
         merged = add_adjacent_unions(merged, self.config)
         return dataclasses.replace(merged, masks=self._finish_masks(merged.masks, frame))
 

@@ -293,3 +293,41 @@ def test_masks_are_encoded_from_their_box_and_dimmed_crops_averaged():
     for bad in (1.0, -0.1, float("nan")):
         with pytest.raises(FalhError, match="crop_background_dim"):
             dataclasses.replace(TEST_DOUBLES_PERCEPTION, crop_background_dim=bad)
+
+
+TRIMS = dataclasses.replace(CFG, object_trim_min_cut=0.3)
+
+
+def test_a_mask_spilling_off_the_object_map_is_also_proposed_trimmed_to_it():
+    from falh.perception.merge import SOURCE_TRIM, add_object_trims
+    cup_on_board = rect(10, 10, 40, 30)  # the cup is x 10-20, the board x 20-40
+    cup = rect(10, 10, 20, 30)
+    prob = np.where(cup, 0.9, 0.1)
+    out = add_object_trims(merged_of([cup_on_board], [0.8]), prob, 0.5, TRIMS)
+    assert out.sources == (SOURCE_BOX, SOURCE_TRIM) and np.array_equal(out.masks[1], cup)
+    assert out.scores[1] == 0.4  # after the mask it was cut from
+    # two object pieces in one merged mask: each its own mask
+    mug, bowl = rect(10, 10, 16, 30), rect(30, 10, 36, 30)
+    out = add_object_trims(merged_of([cup_on_board], [0.8]), np.where(mug | bowl, 0.9, 0.1), 0.5, TRIMS)
+    assert len(out.masks) == 3 and np.array_equal(out.masks[1], mug) and np.array_equal(out.masks[2], bowl)
+
+
+def test_no_trim_where_the_cut_is_small_repeats_a_mask_or_is_off():
+    from falh.perception.merge import add_object_trims
+    mask = rect(10, 10, 40, 30)
+    mostly_object = np.where(rect(10, 10, 35, 30), 0.9, 0.1)  # the trim would cut 1/6 < 0.3
+    assert len(add_object_trims(merged_of([mask], [1]), mostly_object, 0.5, TRIMS).masks) == 1
+    cup = rect(10, 10, 20, 30)
+    prob = np.where(cup, 0.9, 0.1)
+    assert len(add_object_trims(merged_of([mask, cup], [1, 1]), prob, 0.5, TRIMS).masks) == 2  # the cup is kept already
+    assert len(add_object_trims(merged_of([mask], [1]), prob, 0.5, dataclasses.replace(TRIMS, object_trim_min_cut=0.0)).masks) == 1
+    assert len(add_object_trims(merged_of([mask], [1]), prob, 0.5, dataclasses.replace(TRIMS, max_masks_per_frame=1)).masks) == 1
+    tiny = np.where(rect(10, 10, 12, 14), 0.9, 0.1)  # 8 px < min_mask_area_px
+    assert len(add_object_trims(merged_of([mask], [1]), tiny, 0.5, TRIMS).masks) == 1
+
+
+def test_object_trims_without_an_objectness_map_are_refused_by_name():
+    import pytest
+    from falh.errors import FalhError
+    with pytest.raises(FalhError, match="object_trim_min_cut"):
+        PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, object_trim_min_cut=0.3))
