@@ -71,9 +71,13 @@ class PerceptionConfig:
     # Object trims: after equation (1), a mask whose pixels the full-image segmenter's objectness
     # map calls structure in at least this share (a cup merged with the shelf board it stands
     # on, by depth or by colour) is also proposed cut down to its object pixels, each connected
-    # piece as a mask; box masks take precedence in the merge, so a finer full-image mask inside
-    # a merged box mask never survives it. Needs a segmenter with an objectness map. 0 = off.
-    object_trim_min_cut: float = 0.0
+    # piece as a mask: box masks take precedence in the merge, so a finer full-image mask inside
+    # a merged box mask never survives it. Only segmenters with an objectness map (the default's)
+    # give trims, as only they give object priors. 0 = off (preset untrimmed). 0.3 (session 50,
+    # chosen on bench seeds 4-19 and the tuning-b suite): on seeds 4-19 the best mask covered the
+    # target in 0.748 -> 0.803 of name-query views, apartment name top-1 233 -> 242 of 314;
+    # tuning-b 33 -> 37 of 50 (+4 -0).
+    object_trim_min_cut: float = 0.3
     # Masks grow by this many pixels into neighbouring pixels without depth. A D435i voids the
     # pixels on both sides of every depth jump and the stereo shadow beside each object, so a mask
     # of valid depth misses an object's rim: ~21 % of a target's pixels on the simulator's D435i
@@ -368,9 +372,8 @@ PRESETS: dict[str, FalhConfig] = {
     # Each mask also encoded from its crops with the background dimmed to 0.4, features averaged
     # (perception.crop_background_dim): better bench retrieval, no closed-loop gain (session 48).
     "dimmed-crops": FalhConfig(perception=PerceptionConfig(crop_background_dim=0.4)),
-    # Merged masks also proposed cut down to the objectness map's object pixels
-    # (perception.object_trim_min_cut), session 50.
-    "object-trims": FalhConfig(perception=PerceptionConfig(object_trim_min_cut=0.3)),
+    # No object trims (perception.object_trim_min_cut 0), the default before session 50.
+    "untrimmed": FalhConfig(perception=PerceptionConfig(object_trim_min_cut=0.0)),
     # Ablation only, never reported: the simulator's instance masks of movable objects in place of
     # both pathways' segmenters (backends registered by scenarios/oracle.py, which hands them each
     # frame's truth), so what the closed loop still loses is the encoder's and the search's. No

@@ -65,9 +65,6 @@ class PerceptionPipeline:
         self.box_segmenter = box_segmenter
         self.full_segmenter = full_segmenter
         self.image_encoder = image_encoder
-        if config.object_trim_min_cut > 0 and getattr(full_segmenter, "object_map", None) is None:  # optional capability
-            raise FalhError(f"perception.object_trim_min_cut needs a full-image segmenter with an objectness map; "
-                            f"{config.full_segmenter!r} has none")
         # The last frame's result: fine search, its detector and the memory thread often perceive
         # the same frame one after another, and segmenting + encoding it is most of their cost.
         self._last: tuple[RGBDFrame, PerceptionResult] | None = None
@@ -168,9 +165,9 @@ class PerceptionPipeline:
         full = self.full_segmenter.segment(frame)
         full_masks = check_masks(full.masks, frame.shape, "full-image segmenter")
         merged = merge_masks(box_masks, boxes.scores, full_masks, np.asarray(full.scores), self.config)
-        if self.config.object_trim_min_cut > 0:
-            merged = add_object_trims(merged, self.full_segmenter.object_map(frame), self.config.models.objectness_threshold,
-                                      self.config)
+        object_map = getattr(self.full_segmenter, "object_map", None)  # optional capability, as for object_priors
+        if self.config.object_trim_min_cut > 0 and object_map is not None:
+            merged = add_object_trims(merged, object_map(frame), self.config.models.objectness_threshold, self.config)
         merged = add_adjacent_unions(merged, self.config)
         return dataclasses.replace(merged, masks=self._finish_masks(merged.masks, frame))
 

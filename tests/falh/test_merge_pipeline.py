@@ -326,8 +326,10 @@ def test_no_trim_where_the_cut_is_small_repeats_a_mask_or_is_off():
     assert len(add_object_trims(merged_of([mask], [1]), tiny, 0.5, TRIMS).masks) == 1
 
 
-def test_object_trims_without_an_objectness_map_are_refused_by_name():
-    import pytest
-    from falh.errors import FalhError
-    with pytest.raises(FalhError, match="object_trim_min_cut"):
-        PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, object_trim_min_cut=0.3))
+def test_object_trims_come_only_from_a_segmenter_with_an_objectness_map():
+    """As object priors do: the test doubles' segmenter has no map, so trims on or off give the
+    same masks."""
+    on, off = (PerceptionPipeline.from_config(dataclasses.replace(TEST_DOUBLES_PERCEPTION, feature_dim=32,
+                                                                  object_trim_min_cut=cut)) for cut in (0.3, 0.0))
+    a, b = on(two_objects()), off(two_objects())
+    assert a.sources == b.sources and np.array_equal(a.masks, b.masks)
