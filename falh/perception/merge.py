@@ -163,10 +163,7 @@ def add_adjacent_unions(merged: MergedMasks, config: PerceptionConfig) -> Merged
                     break
         if len(unions) == room:
             break
-    if not unions:
-        return merged
-    return MergedMasks(np.concatenate([merged.masks, np.stack(unions)]), merged.sources + (SOURCE_PAIR,) * len(unions),
-                       np.concatenate([merged.scores, np.asarray(scores, np.float64)]))
+    return _appended(merged, unions, SOURCE_PAIR, scores)
 
 
 def add_object_trims(merged: MergedMasks, object_prob: np.ndarray, threshold: float, config: PerceptionConfig) -> MergedMasks:
@@ -203,9 +200,13 @@ def add_object_trims(merged: MergedMasks, object_prob: np.ndarray, threshold: fl
                 break
         if len(trims) == room:
             break
-    if not trims:
+    return _appended(merged, trims, SOURCE_TRIM, scores)
+
+
+def _appended(merged: MergedMasks, masks: list[np.ndarray], source: str, scores: list[float]) -> MergedMasks:
+    if not masks:
         return merged
-    return MergedMasks(np.concatenate([merged.masks, np.stack(trims)]), merged.sources + (SOURCE_TRIM,) * len(trims),
+    return MergedMasks(np.concatenate([merged.masks, np.stack(masks)]), merged.sources + (source,) * len(masks),
                        np.concatenate([merged.scores, np.asarray(scores, np.float64)]))
 
 
