@@ -73,7 +73,10 @@ class PerceptionConfig:
     # on, by depth or by colour) is also proposed cut down to its object pixels, each connected
     # piece as a mask: box masks take precedence in the merge, so a finer full-image mask inside
     # a merged box mask never survives it. Only segmenters with an objectness map (the default's)
-    # give trims, as only they give object priors. 0 = off (preset untrimmed). 0.3 (session 50,
+    # give trims, as only they give object priors. A piece must also differ from every kept mask,
+    # its parent included, by IoU < merge_iou_threshold, so one piece is added only where the cut
+    # removes over half of its parent: 0.15, 0.3 and 0.5 gave the same bench figures. 0 = off
+    # (preset untrimmed). 0.3 (session 50,
     # chosen on bench seeds 4-19 and the tuning-b suite): on seeds 4-19 the best mask covered the
     # target in 0.748 -> 0.803 of name-query views, apartment name top-1 233 -> 242 of 314;
     # tuning-b 33 -> 37 of 50 (+4 -0).

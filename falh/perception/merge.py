@@ -169,8 +169,8 @@ def add_adjacent_unions(merged: MergedMasks, config: PerceptionConfig) -> Merged
 def add_object_trims(merged: MergedMasks, object_prob: np.ndarray, threshold: float, config: PerceptionConfig) -> MergedMasks:
     """Each merged mask that the objectness map calls structure in at least
     config.object_trim_min_cut of its pixels, also proposed as the connected pieces of its pixels
-    above threshold (a piece that repeats a kept mask, by IoU, is not added). A piece scores half
-    its mask's score, so it ranks after the masks of equation (1)."""
+    above threshold (a piece that repeats a kept mask by IoU, its parent included, is not added).
+    A piece scores half its mask's score, so it ranks after the masks of equation (1)."""
     room = config.max_masks_per_frame - len(merged.masks)
     if config.object_trim_min_cut <= 0 or room <= 0 or not len(merged.masks):
         return merged
