@@ -348,8 +348,11 @@ class RunnerConfig:
 # "close-looks-search-changed" does both; "close-looks-search-bounded" also stops the search after
 # 60 sim s, which kept `falh-sim demo` within its 10 minutes (session 41). "end-within",
 # "end-within-squeeze" and "lifted-looks": session 46's screens (docs/scenarios.md).
+# "close-looks-end-within-squeeze": close looks (better views of far-seen objects before the
+# queries) with the squeezed last approach (stops within the stop radius), session 51.
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
 _SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
+_END_WITHIN_SQUEEZE = dict(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
@@ -363,7 +366,8 @@ RUNNER_PRESETS = {
     "unreachable-views-facing": lambda: RunnerConfig(unreachable_view_free_m=0.7),
     "lifted-looks": lambda: RunnerConfig(lifted_goal_counts_as_look=True),
     "end-within": lambda: RunnerConfig(end_within_m=1.2),
-    "end-within-squeeze": lambda: RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02),
+    "end-within-squeeze": lambda: RunnerConfig(**_END_WITHIN_SQUEEZE),
+    "close-looks-end-within-squeeze": lambda: RunnerConfig(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
 }
 
 

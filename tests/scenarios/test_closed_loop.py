@@ -675,6 +675,8 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("lifted-looks") == RunnerConfig(lifted_goal_counts_as_look=True)
     assert runner_preset("end-within") == RunnerConfig(end_within_m=1.2)
     assert runner_preset("end-within-squeeze") == RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+    combined = runner_preset("close-looks-end-within-squeeze")
+    assert combined == dataclasses.replace(runner_preset("close-looks"), end_within_m=1.2, end_within_squeeze_margin_m=0.02)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
