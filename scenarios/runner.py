@@ -144,12 +144,14 @@ class RunnerConfig:
     # 0.78, but `falh-sim demo` took 783 s against its 600 s budget; with close looks alone, 545 s.
     # Close looks alone (preset close-looks, session 41): static 0.84 -> 0.84, dynamic 0.74 ->
     # 0.76, the target ranked first at query start more often, SPL lower (docs/scenarios.md).
-    close_look_m: float = 0.0
+    # With object trims and the squeezed last approach (end_within_m), the default since session
+    # 51: tuning-b 37 -> 41 of 50 (+7 -3); the reported suites in docs/scenarios.md, session 51.
+    close_look_m: float = 1.2
     close_look_within_m: float = 2.5  # free poses this near the place are tried (look_within_m's role)
     close_look_beyond_m: float = 1.8
     close_look_min_prior: float = 0.5
-    close_look_cluster_m: float = 0.5  # stored masks this near a better one are the same place
-    close_look_budget_s: float = 150.0
+    close_look_cluster_m: float = 0.8  # stored masks this near a better one are the same place
+    close_look_budget_s: float = 250.0
     max_candidates_visited: int = 8
     # A look whose accepted goal lies on another object than the candidate's memory point counts
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
@@ -253,14 +255,15 @@ class RunnerConfig:
     # tuning-b 33 -> 35 of 50 (+2 -0); with the squeeze below as well, 37 (+5 -1, two flats run),
     # and tuning's first two flats 15 -> 13 of 20 (+1 -3; session 46). With independent queries
     # (session 47) the squeeze preset went +0 -0 on tuning and on dynamic (docs/scenarios.md).
-    end_within_m: float | None = None
+    # With close looks and the squeeze, the default since session 51 (see close_look_m).
+    end_within_m: float | None = 1.2
     # That last approach, when the plain map leaves the robot farther than end_within_m (no narrow
     # ring pose and a farther nearest free pose, or a drive that stopped short), runs again on a
     # squeeze inflation of the robot radius plus this margin
     # (as approach_squeeze_margin_m, for this approach alone): behind a table or a bed the map's
     # safety margin kept the nearest free pose 1.52-1.66 m from found targets (tuning-b 408 q7,
     # 410 q0 and q8 with end_within_m 1.2). None = off.
-    end_within_squeeze_margin_m: float | None = None
+    end_within_squeeze_margin_m: float | None = 0.02
     # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
     # close-up saw the object (goals at 0.6-1.0 m), text close-up scores ran median 0.49 (10th
     # percentile 0.25) on the target and 0.17 (90th percentile 0.31) off it; image ones 0.82 (0.53)
@@ -338,7 +341,9 @@ class RunnerConfig:
 
 
 # Named runner configs for `eval` / `run --runner-preset`: a screen that anyone can repeat
-# without editing the defaults. "verified-close-ups": close-ups from where the camera sees the
+# without editing the defaults. "session-50": the default until session 51, without close looks
+# or the squeezed last approach; the screens below are changes to it, so each reproduces the
+# setting its session measured. "verified-close-ups": close-ups from where the camera sees the
 # goal, confirmed only above a score bar, checked before a confident stop, and duels with the
 # runners-up within 0.1 (docs/scenarios.md, session 35). Not the default: over the four suites it
 # gained 11 queries and lost 7, with longer queries and a lower SPL (session 36). "search-again"
@@ -349,25 +354,35 @@ class RunnerConfig:
 # 60 sim s, which kept `falh-sim demo` within its 10 minutes (session 41). "end-within",
 # "end-within-squeeze" and "lifted-looks": session 46's screens (docs/scenarios.md).
 # "close-looks-end-within-squeeze": close looks (better views of far-seen objects before the
-# queries) with the squeezed last approach (stops within the stop radius), session 51.
+# queries) with the squeezed last approach (stops within the stop radius), session 51's screen
+# and the default since.
+_SESSION_50 = dict(close_look_m=0.0, close_look_cluster_m=0.5, close_look_budget_s=150.0,
+                   end_within_m=None, end_within_squeeze_margin_m=None)
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
 _SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
 _END_WITHIN_SQUEEZE = dict(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+
+
+def _session_50_with(**changes) -> RunnerConfig:
+    return RunnerConfig(**{**_SESSION_50, **changes})
+
+
 RUNNER_PRESETS = {
     "default": RunnerConfig,
-    "verified-close-ups": lambda: RunnerConfig(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
-                                               confident_close_check=True, close_duel_margin=0.1),
-    "search-again": lambda: RunnerConfig(search_unseen_checks=4),
-    "search-changed": lambda: RunnerConfig(**_SEARCH_CHANGED),
-    "close-looks": lambda: RunnerConfig(**_CLOSE_LOOKS),
-    "close-looks-search-changed": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
-    "close-looks-search-bounded": lambda: RunnerConfig(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
-    "stored-views-facing": lambda: RunnerConfig(stored_view_sees_object=True),
-    "unreachable-views-facing": lambda: RunnerConfig(unreachable_view_free_m=0.7),
-    "lifted-looks": lambda: RunnerConfig(lifted_goal_counts_as_look=True),
-    "end-within": lambda: RunnerConfig(end_within_m=1.2),
-    "end-within-squeeze": lambda: RunnerConfig(**_END_WITHIN_SQUEEZE),
-    "close-looks-end-within-squeeze": lambda: RunnerConfig(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
+    "session-50": _session_50_with,
+    "verified-close-ups": lambda: _session_50_with(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
+                                                   confident_close_check=True, close_duel_margin=0.1),
+    "search-again": lambda: _session_50_with(search_unseen_checks=4),
+    "search-changed": lambda: _session_50_with(**_SEARCH_CHANGED),
+    "close-looks": lambda: _session_50_with(**_CLOSE_LOOKS),
+    "close-looks-search-changed": lambda: _session_50_with(**_CLOSE_LOOKS, **_SEARCH_CHANGED),
+    "close-looks-search-bounded": lambda: _session_50_with(**_CLOSE_LOOKS, **_SEARCH_CHANGED, search_unseen_budget_s=60.0),
+    "stored-views-facing": lambda: _session_50_with(stored_view_sees_object=True),
+    "unreachable-views-facing": lambda: _session_50_with(unreachable_view_free_m=0.7),
+    "lifted-looks": lambda: _session_50_with(lifted_goal_counts_as_look=True),
+    "end-within": lambda: _session_50_with(end_within_m=1.2),
+    "end-within-squeeze": lambda: _session_50_with(**_END_WITHIN_SQUEEZE),
+    "close-looks-end-within-squeeze": lambda: _session_50_with(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
 }
 
 

@@ -540,7 +540,7 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
 
     def choose(margin, possible, keys, **cfg):
         approached.clear()
-        runner.config = RunnerConfig(close_duel_margin=margin, **cfg)
+        runner.config = RunnerConfig(close_duel_margin=margin, **{"end_within_m": None, "end_within_squeeze_margin_m": None, **cfg})
         return runner._choose_goal(possible, None, 100.0, rank=keys)
 
     lamp, lamp_again, clock, box, vase = (goal(0.40, [0, 0, 1]), goal(0.39, [0.2, 0, 1]), goal(0.38, [3, 0, 1]),
@@ -620,7 +620,8 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
 
     runner.config = RunnerConfig()  # off: the rings, any mask above tau confirms
     assert runner._close_up(fine(0.3, [3, 0, 0.05]), {}, text, 100.0)[1] and approaches == [(3.0, None)]
-    runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7)
+    runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7,
+                                 end_within_m=None, end_within_squeeze_margin_m=None)
     approaches.clear()
     visit: dict = {}
     result, confirmed = runner._close_up(fine(0.3, [3, 0, 0.05]), visit, text, 100.0)
@@ -662,21 +663,25 @@ def test_runner_presets_are_named_configs():
     from scenarios.runner import RunnerConfig, runner_preset
 
     assert runner_preset("default") == RunnerConfig()
+    # the default since session 51: close looks and the squeezed last approach
+    assert runner_preset("close-looks-end-within-squeeze") == RunnerConfig()
+    before = runner_preset("session-50")
+    assert before.close_look_m == 0 and before.end_within_m is None and before.end_within_squeeze_margin_m is None
+    # the earlier screens stay changes to session 50's default, as their sessions measured them
     verified = runner_preset("verified-close-ups")
     assert verified.confident_close_check and verified.close_up_view_max_m > 0 and verified.close_duel_margin > 0
+    assert verified.end_within_m is None and verified.close_look_m == 0
     assert runner_preset("search-again").search_unseen_checks > 0
     assert runner_preset("search-changed").search_unseen_gain > 0
-    assert runner_preset("close-looks").close_look_m > 0
+    assert runner_preset("close-looks") == dataclasses.replace(RunnerConfig(), end_within_m=None, end_within_squeeze_margin_m=None)
     both = runner_preset("close-looks-search-changed")
     assert both.close_look_m > 0 and both.search_unseen_gain > 0
     bounded = runner_preset("close-looks-search-bounded")
     assert bounded.search_unseen_budget_s == 60.0 and both.search_unseen_budget_s is None
     assert dataclasses.replace(bounded, search_unseen_budget_s=None) == both
-    assert runner_preset("lifted-looks") == RunnerConfig(lifted_goal_counts_as_look=True)
-    assert runner_preset("end-within") == RunnerConfig(end_within_m=1.2)
-    assert runner_preset("end-within-squeeze") == RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
-    combined = runner_preset("close-looks-end-within-squeeze")
-    assert combined == dataclasses.replace(runner_preset("close-looks"), end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+    assert runner_preset("lifted-looks") == dataclasses.replace(before, lifted_goal_counts_as_look=True)
+    assert runner_preset("end-within") == dataclasses.replace(before, end_within_m=1.2)
+    assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, end_within_squeeze_margin_m=0.02)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -932,7 +937,7 @@ def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_r
     goal = SimpleNamespace(goal=SimpleNamespace(aabb_center=np.array([1.9, 0.0, 0.5])))
 
     for config, start, moved in ((RunnerConfig(end_within_m=1.2), 0.0, True), (RunnerConfig(end_within_m=1.2), 0.9, False),
-                                 (RunnerConfig(), 0.0, False)):
+                                 (RunnerConfig(end_within_m=None, end_within_squeeze_margin_m=None), 0.0, False)):
         runner.config, at[0], visit = config, Pose2D(start, 0.0, 0.0), {}
         rings.clear()
         assert runner._end_near(goal, visit, 100.0) is goal
@@ -986,7 +991,7 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     at[0] = Pose2D(0.0, 0.0, 0.0)
     assert runner._approach((3.0, 0.0, 0.5), 100.0) == "reached the nearest free pose" and drives == [False]
     drives.clear()
-    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0), Pose2D(0.0, 0.0, 0.0), {}
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=None), Pose2D(0.0, 0.0, 0.0), {}
     runner._end_near(goal, visit, 100.0)
     assert visit["approach_final"] == "reached the nearest free pose" and drives == [False]
     drives.clear()  # a narrow ring pose inside end_within_m: no squeeze pass
@@ -995,7 +1000,7 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     runner._end_near(goal, visit, 100.0)
     assert visit["approach_final"] == "reached" and drives == [False]
     with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
-        RunnerConfig(end_within_squeeze_margin_m=0.02)
+        RunnerConfig(end_within_m=None, end_within_squeeze_margin_m=0.02)
     with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
         RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02, approach_squeeze_margin_m=0.02)
 
@@ -1012,10 +1017,10 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     runner = EpisodeRunner.__new__(EpisodeRunner)
-    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02)
+    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02, end_within_squeeze_margin_m=None)
     nav_config = runner._navigator_config(rig_preset("default"))
     assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
-    runner.config = RunnerConfig()
+    runner.config = RunnerConfig(end_within_squeeze_margin_m=None)
     assert runner._navigator_config(rig_preset("default")).squeeze_margin_m is None
 
     drives = []  # (goal, squeeze)
@@ -1030,7 +1035,7 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=0.245,
                                                   cost_grid=lambda squeeze=False: squeeze),
                               drive_to=drive_to, pose=lambda: robot, turn_to=lambda yaw, deadline: True)
-    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02, approach_nearest_retries=2)
+    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02, approach_nearest_retries=2, end_within_squeeze_margin_m=None)
     nearest = iter(Pose2D(1.0 + 0.1 * k, 0.0, 0.0) for k in range(20))
     monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
     monkeypatch.setattr(runner_module, "nearest_reachable_pose", lambda grid, *a: next(nearest))
@@ -1038,7 +1043,7 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     assert [squeeze for _, squeeze in drives] == [False] * 3 + [True, True]
     assert len({goal for goal, _ in drives}) == len(drives)  # a new pose each time
     drives.clear()
-    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02)  # no retries: one drive a pass
+    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02, end_within_squeeze_margin_m=None)  # no retries: one drive a pass
     assert runner._approach((2.0, 0.0, 0.5), 100.0).startswith("squeezed: unreachable")
     assert [squeeze for _, squeeze in drives] == [False, True]
     with pytest.raises(ScenarioError, match="approach_squeeze_margin_m"):
