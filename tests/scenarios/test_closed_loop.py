@@ -762,8 +762,9 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
 
     spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
     # Looks from the stored poses (look_within_m 0): the closer look's poses on this tiny map are
-    # not what this test is about, and may leave a first candidate unreached.
-    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0)
+    # not what this test is about, and may leave a first candidate unreached. No close looks:
+    # they would see the kitchen before the query, and leave nothing unseen to search.
+    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0, close_look_m=0.0)
     (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
     first, searched = rec["visits"][:2], rec["visits"][2:]
     assert all("search" not in v and v["fine_score"] == pytest.approx(0.0, abs=0.01) for v in first), rec["visits"]
@@ -779,7 +780,8 @@ def test_searching_again_stops_at_its_budget():
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
-    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0, search_unseen_budget_s=1.0)
+    config = RunnerConfig(max_candidates_visited=2, search_unseen_checks=4, look_within_m=0.0, close_look_m=0.0,
+                          search_unseen_budget_s=1.0)
     (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
     assert [v for v in rec["visits"] if "search" in v] == [], rec["visits"]
     assert 1.0 <= rec["searched_again_s"] < 1.5, rec
