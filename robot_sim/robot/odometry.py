@@ -60,7 +60,10 @@ class ScanMatcherConfig:
     view_sectors: int = 4               # per voxel, one point per viewing-direction sector
     map_radius: float = 10.0            # map points kept for matching around the robot
     normal_neighbours: int = 8
-    max_normal_spread: float = 0.35     # sqrt(small/large eigenvalue): reject curved/noisy patches
+    # sqrt(small/large eigenvalue) above which a patch has no usable line (a corner, a leg). 0.35
+    # until session 52 also refused most of a wall that range noise and revisits had thickened
+    # into a band, and what it kept of the band fitted a rotated line (see fit_line_anchor).
+    max_normal_spread: float = 0.6
     max_iterations: int = 20
     correspondence_distances: tuple[float, ...] = (0.5, 0.3, 0.2, 0.15)
     huber_delta: float = 0.03
@@ -69,6 +72,14 @@ class ScanMatcherConfig:
     convergence_rotation: float = 1e-4
     keyframe_translation: float = 0.3
     keyframe_rotation_deg: float = 15.0
+    # Residuals to the line fitted through a map point's neighbours (through their centroid), not
+    # to the line through the point itself. Range noise (2 cm) and revisits a few cm or 1-2 degrees
+    # off make a wall a band 10-15 cm thick in the map. In dynamic/203 (1,100 s of driving), scans
+    # registered against such a band came out 2-6 degrees rotated, were accepted, and the pose ran
+    # 0.26 m off; on that map, from the true pose, the registrations' mean yaw error was 2.5
+    # degrees, 2.0 with the centroid, 0.34 with it and max_normal_spread 0.6 (docs/scenarios.md,
+    # session 52).
+    fit_line_anchor: bool = True
     covariance_inflation: float = 20.0  # Hessian covariance ignores correlated errors
     min_residual_std: float = 0.01
 
@@ -93,6 +104,7 @@ class LocalMapMatcher:
         self._tree: cKDTree | None = None
         self._map_pts = np.zeros((0, 2))
         self._map_normals = np.zeros((0, 2))     # oriented towards the side they were seen from
+        self._map_anchors = np.zeros((0, 2))     # a point on each map point's fitted line
         self._last_keyframe: np.ndarray | None = None
 
     @property
@@ -144,6 +156,7 @@ class LocalMapMatcher:
         facing = np.einsum("ij,ij->i", normals, views[good] - pts[good])
         self._map_pts = pts[good]
         self._map_normals = normals * np.where(facing < 0, -1.0, 1.0)[:, None]
+        self._map_anchors = nb.mean(axis=1)[good] if self.cfg.fit_line_anchor else self._map_pts
         self._tree = cKDTree(self._map_pts) if good.sum() > k else None
 
     def fit_residual(self, points_base: np.ndarray, pose: np.ndarray, cap_m: float) -> float:
@@ -159,7 +172,7 @@ class LocalMapMatcher:
             raise SimError("a scan fit needs a map and a non-empty scan")
         world, idx, ok = self._nearest_visible(points_base, pose, cap_m)
         r = np.full(len(points_base), cap_m)
-        r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[idx[ok]], world[ok] - self._map_pts[idx[ok]])), cap_m)
+        r[ok] = np.minimum(np.abs(np.einsum("ij,ij->i", self._map_normals[idx[ok]], world[ok] - self._map_anchors[idx[ok]])), cap_m)
         return r
 
     def _nearest_visible(self, points_base: np.ndarray, pose: np.ndarray, gate_m: float):
@@ -189,7 +202,7 @@ class LocalMapMatcher:
             world, idx, ok = self._nearest_visible(points_base, pose, gate)
             if ok.sum() < cfg.min_correspondences:
                 return None
-            q, n, pb, pw = self._map_pts[idx[ok]], self._map_normals[idx[ok]], points_base[ok], world[ok]
+            q, n, pb, pw = self._map_anchors[idx[ok]], self._map_normals[idx[ok]], points_base[ok], world[ok]
             r = np.einsum("ij,ij->i", n, pw - q)
             dp = np.stack([-s * pb[:, 0] - c * pb[:, 1], c * pb[:, 0] - s * pb[:, 1]], axis=1)
             J = np.column_stack([n[:, 0], n[:, 1], np.einsum("ij,ij->i", n, dp)])

@@ -265,3 +265,23 @@ def test_recovery_judges_the_fit_on_the_points_either_pose_explains():
     assert over_all < odo.cfg.recovery_min_fit_ratio  # the test before session 26 refused this
     odo.update_scan(scan)
     assert odo.stats.recoveries == 1 and abs(odo.pose[0]) < 1e-9
+
+
+def test_a_map_thickened_by_revisits_still_registers_scans_at_their_true_heading():
+    """Revisits a few cm and 1-2 degrees off layer each wall into a band in the map (dynamic/203,
+    session 52). Scans must still register at their true heading: residuals are taken to the line
+    fitted through the band, and the band's noisy patches are kept rather than refused."""
+    errors = []
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        matcher = LocalMapMatcher(ScanMatcherConfig())
+        for _ in range(12):
+            truth = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)])
+            estimate = truth + [rng.normal(0, 0.03), rng.normal(0, 0.03), math.radians(rng.normal(0, 1.5))]
+            matcher.insert(_room_points(truth, rng), estimate)
+        for _ in range(10):
+            truth = np.array([rng.uniform(-1.5, 1.5), rng.uniform(-1, 1), rng.uniform(-math.pi, math.pi)])
+            result = matcher.match(_room_points(truth, rng), truth)
+            assert result is not None, f"seed {seed}: no registration at {truth}"
+            errors.append(abs(math.degrees(math.remainder(result.pose[2] - truth[2], 2 * math.pi))))
+    assert np.mean(errors) < 1.0 and max(errors) < 4.0, (np.mean(errors), max(errors))
