@@ -17,8 +17,12 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/falh-sim demo
 
+# Two pytest workers (pytest-xdist): the closed-loop tests are each bound to one core by the
+# simulator, and CI has two. TEST_WORKERS=0 runs them in this process.
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

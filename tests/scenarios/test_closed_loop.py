@@ -22,6 +22,11 @@ TINY = {
     "queries": [{"text": "bowl", "target": {"category": "bowl", "also": ["mug"]}, "time_limit_s": 25.0}],
     "events": [{"action": "move", "at": "after_exploration", "object": "bowl_01"}],
 }
+# Close looks (on by default) drive to each far-seen place after exploration. Tests of other
+# features turn them off to stay short; the tiny fixture and the worker tests keep the default.
+WITHOUT_CLOSE_LOOKS = {"close_look_m": 0.0}
+# The last approach squeezed within end_within_m (on by default) replaces the older close-up options.
+WITHOUT_END_WITHIN = {"end_within_m": None, "end_within_squeeze_margin_m": None}
 
 
 @pytest.fixture(scope="module")
@@ -166,8 +171,8 @@ def test_independent_queries_start_from_the_explored_state(tmp_path):
                 events=TINY["events"] + [{"action": "move", "at": "during_query", "query": 0, "after_s": 2.0,
                                           "object": "can_01", "seed": 3}])
     scenario = parse_scenario(spec)
-    sequential = EpisodeRunner(scenario, RunnerConfig()).run().records
-    independent = EpisodeRunner(scenario, RunnerConfig(independent_queries=True)).run().records
+    sequential = EpisodeRunner(scenario, RunnerConfig(**WITHOUT_CLOSE_LOOKS)).run().records
+    independent = EpisodeRunner(scenario, RunnerConfig(independent_queries=True, **WITHOUT_CLOSE_LOOKS)).run().records
     def result(record):
         return {k: v for k, v in json.loads(json.dumps(record)).items() if k != "perception_fps"}  # wall-clock speed
 
@@ -251,7 +256,7 @@ def test_object_candidates_are_approached_and_confirmed(monkeypatch):
         preset(name), localizer=dataclasses.replace(preset(name).localizer, object_separation_m=0.4))
     monkeypatch.setattr(runner_module, "falh_preset", with_objects)
     spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
-    result = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(candidate_check="object")).run()
+    result = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(candidate_check="object", **WITHOUT_CLOSE_LOOKS)).run()
     (rec,) = result.records
     assert rec["visits"], rec["reason"]
     for visit in rec["visits"]:
@@ -283,7 +288,7 @@ def test_detail_crops_give_every_perceived_frame_the_cameras_detail_image(monkey
 
     monkeypatch.setattr(runner_module, "_rgbd", spy)
     spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
-    (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(detail_scale=3)).run().records
+    (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(detail_scale=3, **WITHOUT_CLOSE_LOOKS)).run().records
     assert rec["reason"]
     assert len(seen) > 5 and {scale for _, scale in seen} == {3}
 
@@ -313,7 +318,7 @@ def test_oracle_masks_perceive_only_the_registrys_objects_in_this_process(monkey
 
     monkeypatch.setattr(runner_module, "oracle_frame", spy)
     spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=20.0)])
-    runner = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(perception_process=True))
+    runner = runner_module.EpisodeRunner(parse_scenario(spec), runner_module.RunnerConfig(perception_process=True, **WITHOUT_CLOSE_LOOKS))
     (rec,) = runner.run().records
     assert rec["reason"] and isinstance(runner._last_falh_frame[1], OracleFrame)
     assert len(seen) > 5
@@ -328,7 +333,7 @@ def test_far_candidates_are_looked_at_from_closer():
     from scenarios import runner as runner_module
 
     spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
-    config = runner_module.RunnerConfig(look_within_m=0.8, look_from_m=0.6)
+    config = runner_module.RunnerConfig(look_within_m=0.8, look_from_m=0.6, **WITHOUT_CLOSE_LOOKS)
     (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), config).run().records
     views = [v["view"] for v in rec["visits"] if "view" in v]
     assert "closer" in views, rec["visits"]
@@ -473,7 +478,7 @@ def test_memory_goal_rank_scores_every_possible_goal_from_the_memory(monkeypatch
         preset(name), fine_search=dataclasses.replace(preset(name).fine_search, tau=-1.0, confident_text=1.0))
     monkeypatch.setattr(runner_module, "falh_preset", accept_all)
     spec = dict(TINY, events=[], queries=[dict(TINY["queries"][0], time_limit_s=60.0)])
-    config = runner_module.RunnerConfig(goal_rank="memory")
+    config = runner_module.RunnerConfig(goal_rank="memory", **WITHOUT_CLOSE_LOOKS)
     (rec,) = runner_module.EpisodeRunner(parse_scenario(spec), config).run().records
     possible = [v for v in rec["visits"] if "goal_xyz" in v]
     assert possible, rec["reason"]
@@ -540,7 +545,7 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
 
     def choose(margin, possible, keys, **cfg):
         approached.clear()
-        runner.config = RunnerConfig(close_duel_margin=margin, **{"end_within_m": None, "end_within_squeeze_margin_m": None, **cfg})
+        runner.config = RunnerConfig(close_duel_margin=margin, **{**WITHOUT_END_WITHIN, **cfg})
         return runner._choose_goal(possible, None, 100.0, rank=keys)
 
     lamp, lamp_again, clock, box, vase = (goal(0.40, [0, 0, 1]), goal(0.39, [0.2, 0, 1]), goal(0.38, [3, 0, 1]),
@@ -621,7 +626,7 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     runner.config = RunnerConfig()  # off: the rings, any mask above tau confirms
     assert runner._close_up(fine(0.3, [3, 0, 0.05]), {}, text, 100.0)[1] and approaches == [(3.0, None)]
     runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7,
-                                 end_within_m=None, end_within_squeeze_margin_m=None)
+                                 **WITHOUT_END_WITHIN)
     approaches.clear()
     visit: dict = {}
     result, confirmed = runner._close_up(fine(0.3, [3, 0, 0.05]), visit, text, 100.0)
@@ -673,7 +678,7 @@ def test_runner_presets_are_named_configs():
     assert verified.end_within_m is None and verified.close_look_m == 0
     assert runner_preset("search-again").search_unseen_checks > 0
     assert runner_preset("search-changed").search_unseen_gain > 0
-    assert runner_preset("close-looks") == dataclasses.replace(RunnerConfig(), end_within_m=None, end_within_squeeze_margin_m=None)
+    assert runner_preset("close-looks") == dataclasses.replace(RunnerConfig(), **WITHOUT_END_WITHIN)
     both = runner_preset("close-looks-search-changed")
     assert both.close_look_m > 0 and both.search_unseen_gain > 0
     bounded = runner_preset("close-looks-search-bounded")
@@ -939,7 +944,7 @@ def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_r
     goal = SimpleNamespace(goal=SimpleNamespace(aabb_center=np.array([1.9, 0.0, 0.5])))
 
     for config, start, moved in ((RunnerConfig(end_within_m=1.2), 0.0, True), (RunnerConfig(end_within_m=1.2), 0.9, False),
-                                 (RunnerConfig(end_within_m=None, end_within_squeeze_margin_m=None), 0.0, False)):
+                                 (RunnerConfig(**WITHOUT_END_WITHIN), 0.0, False)):
         runner.config, at[0], visit = config, Pose2D(start, 0.0, 0.0), {}
         rings.clear()
         assert runner._end_near(goal, visit, 100.0) is goal
