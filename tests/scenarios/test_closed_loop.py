@@ -23,7 +23,8 @@ TINY = {
     "events": [{"action": "move", "at": "after_exploration", "object": "bowl_01"}],
 }
 # Close looks (on by default) drive to each far-seen place after exploration. Tests of other
-# features turn them off to stay short; the tiny fixture and the worker tests keep the default.
+# features turn them off, so that each episode exercises what its test names (close looks have
+# their own test); the tiny fixture and the worker tests keep the default runner.
 WITHOUT_CLOSE_LOOKS = {"close_look_m": 0.0}
 # The last approach squeezed within end_within_m (on by default) replaces the older close-up options.
 WITHOUT_END_WITHIN = {"end_within_m": None, "end_within_squeeze_margin_m": None}
