@@ -51,6 +51,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario, uncounted_categories
 
 
 CANDIDATE_CHECKS = ("view", "object")
+SQUEEZE_SCOPES = ("none", "last", "all")  # RunnerConfig.squeeze_approaches
 GOAL_RANKS = ("fine", "memory", "fused")  # EpisodeRunner._GOAL_RANKERS maps each to its method
 
 
@@ -103,14 +104,20 @@ class RunnerConfig:
     # An approach that ends farther than this from the goal (success asks for 1.5 m to the
     # object's box) is retried on the navigator's squeeze inflation.
     squeeze_beyond_m: float = 1.2
-    # The squeeze inflation those retries plan on: the robot radius plus this margin, for the
-    # approaches to objects only (exploration and view poses keep the map's safety margin). None:
-    # approaches never squeeze. Why an option: the tuning suite lost three found objects (two of
-    # them confident matches) when no pose within 1.5 m was free on the plain inflation; with 0.02
-    # and approach_nearest_retries 2 it went 33 -> 30 of 50 (+0 -3; one of the three came within
-    # 3 mm of 1.5 m, another 2.1 m). On tuning-b it fixed both of its stopped-too-far queries and
-    # lost four downstream (+3 -4). Off (docs/scenarios.md, sessions 31 and 33).
-    approach_squeeze_margin_m: float | None = None
+    # Which object approaches retry on a squeeze inflation (the robot radius plus squeeze_margin_m;
+    # exploration and view poses keep the map's safety margin): "none"; "last", the query's last
+    # approach only (end_within_m's, or the one after a close-up), the default since session 51
+    # (see end_within_m); "all", every approach to an object. Why not "all": the tuning suite lost
+    # three found objects (two of them confident matches) when no pose within 1.5 m was free on
+    # the plain inflation; with "all", margin 0.02 and approach_nearest_retries 2 it went 33 -> 30
+    # of 50 (+0 -3; one of the three came within 3 mm of 1.5 m, another 2.1 m). On tuning-b it
+    # fixed both of its stopped-too-far queries and lost four downstream (+3 -4; docs/scenarios.md,
+    # sessions 31 and 33). One margin and one scope, so that no combination contradicts another.
+    squeeze_approaches: str = "last"
+    # The squeeze inflation's margin over the robot radius. Why squeeze the last approach: behind a
+    # table or a bed the map's safety margin kept the nearest free pose 1.52-1.66 m from found
+    # targets (tuning-b 408 q7, 410 q0 and q8 with end_within_m 1.2).
+    squeeze_margin_m: float = 0.02
     # The nearest free pose an approach falls back to is chosen again on the current map this
     # many times when the map blocks it on the way (tuning/401 q1: "clearance 0.27 m is less than
     # the 0.28 m the robot needs"). 0 = off: measured only together with the squeeze above.
@@ -242,28 +249,23 @@ class RunnerConfig:
     # lifted a mask on it for 1 of 90 goals below 0.2 m, for half of those at 0.2-0.6 m, for 95 %
     # of the on-target goals at 0.6-1.0 m and for 13 % of those above 1.0 m. > 0: a close-up stands
     # where the goal's height lies inside the image (_view_distance, _view_distance_above), at most
-    # this far, and the goal taken is then approached on the rings when the robot stands farther
-    # than close_up_then_within_m from it. 0 = off: close-ups from the rings.
+    # this far, and the goal taken is then approached on the usual rings when the robot stands
+    # farther than end_within_m from it. 0 = off: close-ups from the rings.
     close_up_view_max_m: float = 0.0
-    close_up_then_within_m: float = 1.2
     # The robot ends a query standing farther than this from the chosen goal (2-D, its estimated
     # pose to the goal's centre): approach it again on rings no wider than this, else stop at the
     # nearest free pose. Why: the approach's third ring (1.0 m out, up to 2.0 m) and a goal centre
     # off the object's near side left robots 1.57-1.89 m from targets found right (success asks
-    # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (close-ups with
-    # close_up_view_max_m use close_up_then_within_m instead). With 1.2 (preset end-within),
+    # for 1.5 m): 4 of tuning-b's 17 failures at 154f7eb. None = off (after a close-up with
+    # close_up_view_max_m, the usual rings serve, not narrowed ones). With 1.2 (preset end-within),
     # tuning-b 33 -> 35 of 50 (+2 -0); with the squeeze below as well, 37 (+5 -1, two flats run),
     # and tuning's first two flats 15 -> 13 of 20 (+1 -3; session 46). With independent queries
     # (session 47) the squeeze preset went +0 -0 on tuning and on dynamic (docs/scenarios.md).
     # With close looks and the squeeze, the default since session 51 (see close_look_m).
-    end_within_m: float | None = 1.2
     # That last approach, when the plain map leaves the robot farther than end_within_m (no narrow
-    # ring pose and a farther nearest free pose, or a drive that stopped short), runs again on a
-    # squeeze inflation of the robot radius plus this margin
-    # (as approach_squeeze_margin_m, for this approach alone): behind a table or a bed the map's
-    # safety margin kept the nearest free pose 1.52-1.66 m from found targets (tuning-b 408 q7,
-    # 410 q0 and q8 with end_within_m 1.2). None = off.
-    end_within_squeeze_margin_m: float | None = 0.02
+    # ring pose and a farther nearest free pose, or a drive that stopped short), runs again on the
+    # squeeze inflation with squeeze_approaches "last" or "all".
+    end_within_m: float | None = 1.2
     # A close-up confirms its goal only at this score or above (0: any mask above tau). Where the
     # close-up saw the object (goals at 0.6-1.0 m), text close-up scores ran median 0.49 (10th
     # percentile 0.25) on the target and 0.17 (90th percentile 0.31) off it; image ones 0.82 (0.53)
@@ -311,30 +313,21 @@ class RunnerConfig:
         if self.close_look_m > 0 and self.close_look_within_m <= self.close_look_m:
             raise ScenarioError(f"runner.close_look_within_m: need more than close_look_m ({self.close_look_m}), got "
                                 f"{self.close_look_within_m}")
-        if self.approach_squeeze_margin_m is not None and self.approach_squeeze_margin_m < 0:
-            raise ScenarioError(f"runner.approach_squeeze_margin_m: need None (off) or >= 0, got {self.approach_squeeze_margin_m}")
+        if self.squeeze_approaches not in SQUEEZE_SCOPES:
+            raise ScenarioError(f"runner.squeeze_approaches: {self.squeeze_approaches!r} is not one of {', '.join(SQUEEZE_SCOPES)}")
+        if not (math.isfinite(self.squeeze_margin_m) and self.squeeze_margin_m >= 0):
+            raise ScenarioError(f"runner.squeeze_margin_m: need a finite margin >= 0, got {self.squeeze_margin_m}")
         if not 0.0 <= self.goal_rank_coarse_weight <= 1.0:
             raise ScenarioError(f"runner.goal_rank_coarse_weight: need 0 <= w <= 1, got {self.goal_rank_coarse_weight}")
         if self.close_duel_margin < 0 or self.close_duel_max < 0 or self.close_duel_min_time_s < 0:
             raise ScenarioError(f"runner.close_duel_*: need margin, max and min time >= 0, got {self.close_duel_margin}, "
                                 f"{self.close_duel_max} and {self.close_duel_min_time_s}")
-        if self.end_within_squeeze_margin_m is not None and (
-                self.end_within_m is None or self.approach_squeeze_margin_m is not None or self.end_within_squeeze_margin_m < 0):
-            raise ScenarioError(f"runner.end_within_squeeze_margin_m: need None (off) or >= 0 with end_within_m set and "
-                                f"approach_squeeze_margin_m None (that one squeezes every approach), got "
-                                f"{self.end_within_squeeze_margin_m}")
-        if self.end_within_squeeze_margin_m is not None and not math.isfinite(self.end_within_squeeze_margin_m):
-            raise ScenarioError(f"runner.end_within_squeeze_margin_m: need a finite margin, got {self.end_within_squeeze_margin_m}")
         already_close = self.approach_distance_m + 0.15  # _approach only turns to face a goal this near
         if self.end_within_m is not None and not (math.isfinite(self.end_within_m) and self.end_within_m > already_close):
             raise ScenarioError(f"runner.end_within_m: need None (off) or more than approach_distance_m + 0.15 "
                                 f"({already_close} m), got {self.end_within_m}")
-        if self.end_within_m is not None and self.close_up_view_max_m > 0:
-            raise ScenarioError("runner.end_within_m: close-ups with close_up_view_max_m end within "
-                                "close_up_then_within_m instead; set end_within_m to None")
-        if self.close_up_view_max_m < 0 or self.close_up_then_within_m <= 0:
-            raise ScenarioError(f"runner.close_up_*: need view_max_m >= 0 (0 = off) and then_within_m > 0, got "
-                                f"{self.close_up_view_max_m} and {self.close_up_then_within_m}")
+        if not (math.isfinite(self.close_up_view_max_m) and self.close_up_view_max_m >= 0):
+            raise ScenarioError(f"runner.close_up_view_max_m: need >= 0 (0 = off), got {self.close_up_view_max_m}")
         for name in ("close_confirm_text", "close_confirm_image"):
             if not -1.0 <= getattr(self, name) <= 1.0:
                 raise ScenarioError(f"runner.{name}: must be in [-1, 1] (a cosine), got {getattr(self, name)}")
@@ -357,10 +350,10 @@ class RunnerConfig:
 # queries) with the squeezed last approach (stops within the stop radius), session 51's screen
 # and the default since.
 _SESSION_50 = dict(close_look_m=0.0, close_look_cluster_m=0.5, close_look_budget_s=150.0,
-                   end_within_m=None, end_within_squeeze_margin_m=None)
+                   end_within_m=None, squeeze_approaches="none")
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
 _SEARCH_CHANGED = dict(search_unseen_checks=4, search_unseen_gain=0.15)
-_END_WITHIN_SQUEEZE = dict(end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+_END_WITHIN_SQUEEZE = dict(end_within_m=1.2, squeeze_approaches="last")
 
 
 def _session_50_with(**changes) -> RunnerConfig:
@@ -370,7 +363,7 @@ def _session_50_with(**changes) -> RunnerConfig:
 RUNNER_PRESETS = {
     "default": RunnerConfig,
     "session-50": _session_50_with,
-    "verified-close-ups": lambda: _session_50_with(close_up_view_max_m=2.2, close_confirm_text=0.3, close_confirm_image=0.7,
+    "verified-close-ups": lambda: _session_50_with(close_up_view_max_m=2.2, end_within_m=1.2, close_confirm_text=0.3, close_confirm_image=0.7,
                                                    confident_close_check=True, close_duel_margin=0.1),
     "search-again": lambda: _session_50_with(search_unseen_checks=4),
     "search-changed": lambda: _session_50_with(**_SEARCH_CHANGED),
@@ -912,15 +905,13 @@ class EpisodeRunner:
         return record
 
     def _navigator_config(self, rig_config):
-        """The robot's navigation limits; with approach_squeeze_margin_m (or
-        end_within_squeeze_margin_m), a squeeze inflation that only the object approaches (or
-        only the query's last one) ask for."""
+        """The robot's navigation limits; unless squeeze_approaches is "none", a squeeze inflation
+        that only the object approaches (or only the query's last one) ask for."""
         nav_config = navigator_config_for(rig_config, deterministic=self.config.deterministic)
-        margin = self.config.approach_squeeze_margin_m
-        margin = self.config.end_within_squeeze_margin_m if margin is None else margin
-        if margin is None:
+        scope = self.config.squeeze_approaches
+        if scope == "none" or (scope == "last" and self.config.end_within_m is None):  # no approach squeezes
             return nav_config
-        return dataclasses.replace(nav_config, squeeze_margin_m=margin, auto_squeeze=False)
+        return dataclasses.replace(nav_config, squeeze_margin_m=self.config.squeeze_margin_m, auto_squeeze=False)
 
     def _check_view(self, cand, pose: Pose2D, encoded, visit: dict, search_end: float, deadline: float,
                     looked: list, checked: list, possible: list) -> str:
@@ -1114,14 +1105,13 @@ class EpisodeRunner:
         distance (2 m for one on the floor): come within reach of the goal taken. With
         end_within_m, a ring approach that stopped too far out does the same, on narrower rings."""
         cfg = self.config
-        within = cfg.close_up_then_within_m if cfg.close_up_view_max_m > 0 else cfg.end_within_m
-        if within is not None:
+        if cfg.end_within_m is not None:
             pose = self.session.pose()
             centre = result.goal.aabb_center
-            if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > within:
-                # After a close-up the usual rings serve; end_within_m narrows them.
-                visit["approach_final"] = self._approach(centre, deadline,
-                                                         within_m=None if cfg.close_up_view_max_m > 0 else within)
+            if math.hypot(float(centre[0]) - pose.x, float(centre[1]) - pose.y) > cfg.end_within_m:
+                # After a close-up the usual rings serve; otherwise end_within_m narrows them.
+                visit["approach_final"] = self._approach(
+                    centre, deadline, within_m=None if cfg.close_up_view_max_m > 0 else cfg.end_within_m, last=True)
         return result
 
     def _close_up(self, found: FineResult, visit: dict, encoded, deadline: float) -> tuple[FineResult, bool]:
@@ -1398,7 +1388,7 @@ class EpisodeRunner:
         return best
 
     def _approach(self, goal_xyz, deadline: float, view_distance_m: float | None = None,
-                  within_m: float | None = None) -> str:
+                  within_m: float | None = None, last: bool = False) -> str:
         """Drive to the reachable free pose nearest the goal (at least min_view from it) with a line
         of sight to it, facing it. A ring search around the goal, not around the robot: a sofa
         cushion's straight-line approach pose is usually inside the sofa. When the map's safety
@@ -1406,14 +1396,15 @@ class EpisodeRunner:
         navigator's squeeze inflation (the robot radius alone): in a studio the margin closes the
         gaps between furniture that lead to the object. view_distance_m: stand at least this far
         away, so that the camera sees the object (a low object leaves the image from close by).
-        within_m: no ring pose farther than this (end_within_m)."""
+        within_m: no ring pose farther than this (end_within_m). last: the query's last approach
+        (squeeze_approaches "last")."""
         pose = self.session.pose()
         gx, gy = float(goal_xyz[0]), float(goal_xyz[1])
         if view_distance_m is None and math.hypot(gx - pose.x, gy - pose.y) <= self.config.approach_distance_m + 0.15:
             self.session.turn_to(math.atan2(gy - pose.y, gx - pose.x), deadline)
             return "already close"
-        squeezes = self.config.approach_squeeze_margin_m is not None or (
-            within_m is not None and self.config.end_within_squeeze_margin_m is not None)
+        scope = self.config.squeeze_approaches
+        squeezes = scope == "all" or (scope == "last" and last)
         passes = (False, True) if squeezes and self.session.nav.squeeze_inflation_m is not None else (False,)
         outcome = ""
         for squeeze in passes:

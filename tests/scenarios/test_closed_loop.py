@@ -26,8 +26,9 @@ TINY = {
 # features turn them off, so that each episode exercises what its test names (close looks have
 # their own test); the tiny fixture and the worker tests keep the default runner.
 WITHOUT_CLOSE_LOOKS = {"close_look_m": 0.0}
-# The last approach squeezed within end_within_m (on by default) replaces the older close-up options.
-WITHOUT_END_WITHIN = {"end_within_m": None, "end_within_squeeze_margin_m": None}
+# The last approach squeezed within end_within_m (on by default), turned off where a test measures
+# what happens before it.
+WITHOUT_END_WITHIN = {"end_within_m": None, "squeeze_approaches": "none"}
 
 
 @pytest.fixture(scope="module")
@@ -591,7 +592,7 @@ def test_close_duel_takes_the_runner_up_a_close_up_confirms_and_goes_back_when_n
 def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_the_bar():
     """close_up_view_max_m: the close-up approach stands at the goal height's view distance
     (capped), a close-up confirms only at close_confirm_* or above, and the goal taken is then
-    approached when the robot stands farther than close_up_then_within_m from it.
+    approached when the robot stands farther than end_within_m from it.
     confident_close_check: a confident goal whose close-up does not confirm it is no longer
     confident, and one that does stays so, refined by the close-up."""
     from types import SimpleNamespace
@@ -613,9 +614,9 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     approaches: list = []
     final_rings: list = []
 
-    def approach(xyz, deadline, view_distance_m=None, within_m=None):
+    def approach(xyz, deadline, view_distance_m=None, within_m=None, last=False):
         approaches.append((float(xyz[0]), view_distance_m))
-        final_rings.append(within_m)
+        final_rings.append((within_m, last))
         return "reached"
 
     runner._approach = approach
@@ -626,8 +627,8 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
 
     runner.config = RunnerConfig()  # off: the rings, any mask above tau confirms
     assert runner._close_up(fine(0.3, [3, 0, 0.05]), {}, text, 100.0)[1] and approaches == [(3.0, None)]
-    runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7,
-                                 **WITHOUT_END_WITHIN)
+    # with the default end_within_m and squeeze, which close-ups used to refuse
+    runner.config = RunnerConfig(close_up_view_max_m=1.8, close_confirm_text=0.3, close_confirm_image=0.7)
     approaches.clear()
     visit: dict = {}
     result, confirmed = runner._close_up(fine(0.3, [3, 0, 0.05]), visit, text, 100.0)
@@ -643,7 +644,7 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     robot.x = 1.5  # 1.5 m from the goal: come within 1.2 m
     visit = {}
     assert runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0) is not None and visit["approach_final"] == "reached"
-    assert final_rings[-1] is None  # after a close-up, the usual rings: close_up_then_within_m only triggers
+    assert final_rings[-1] == (None, True)  # after a close-up, the usual rings: end_within_m only triggers
     robot.x = 2.5
     visit = {}
     runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0)
@@ -661,6 +662,12 @@ def test_close_ups_stand_where_the_camera_sees_the_goal_and_confirm_only_above_t
     assert possible[1][0].confident and possible[1][0].goal.aabb_center[1] == 0.1
     with pytest.raises(ScenarioError, match="close_confirm_text"):
         RunnerConfig(close_confirm_text=1.5)
+    approaches.clear()
+    robot.x = 1.5
+    runner.config = dataclasses.replace(runner.config, end_within_m=None)  # no last approach at all
+    visit = {}
+    runner._end_near(fine(0.3, [3, 0, 0.05]), visit, 100.0)
+    assert "approach_final" not in visit and approaches == []
     with pytest.raises(ScenarioError, match="close_up"):
         RunnerConfig(close_up_view_max_m=-1.0)
 
@@ -672,11 +679,12 @@ def test_runner_presets_are_named_configs():
     # the default since session 51: close looks and the squeezed last approach
     assert runner_preset("close-looks-end-within-squeeze") == RunnerConfig()
     before = runner_preset("session-50")
-    assert before.close_look_m == 0 and before.end_within_m is None and before.end_within_squeeze_margin_m is None
+    assert before.close_look_m == 0 and before.end_within_m is None and before.squeeze_approaches == "none"
     # the earlier screens stay changes to session 50's default, as their sessions measured them
     verified = runner_preset("verified-close-ups")
     assert verified.confident_close_check and verified.close_up_view_max_m > 0 and verified.close_duel_margin > 0
-    assert verified.end_within_m is None and verified.close_look_m == 0
+    # close-ups came within 1.2 m on the usual rings then (the close_up_then_within_m of sessions 35-52)
+    assert verified.end_within_m == 1.2 and verified.squeeze_approaches == "none" and verified.close_look_m == 0
     assert runner_preset("search-again").search_unseen_checks > 0
     assert runner_preset("search-changed").search_unseen_gain > 0
     assert runner_preset("close-looks") == dataclasses.replace(RunnerConfig(), **WITHOUT_END_WITHIN)
@@ -687,7 +695,7 @@ def test_runner_presets_are_named_configs():
     assert dataclasses.replace(bounded, search_unseen_budget_s=None) == both
     assert runner_preset("lifted-looks") == dataclasses.replace(before, lifted_goal_counts_as_look=True)
     assert runner_preset("end-within") == dataclasses.replace(before, end_within_m=1.2)
-    assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, end_within_squeeze_margin_m=0.02)
+    assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, squeeze_approaches="last")
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -955,12 +963,10 @@ def test_a_query_that_ends_too_far_from_its_goal_approaches_it_again_on_narrow_r
             assert math.hypot(1.9 - at[0].x, at[0].y) <= 1.2
     with pytest.raises(ScenarioError, match="end_within_m"):
         RunnerConfig(end_within_m=0.8)  # _approach only turns to face a goal within 0.9 m
-    with pytest.raises(ScenarioError, match="end_within_m"):
-        RunnerConfig(end_within_m=1.2, close_up_view_max_m=2.2)
 
 
 def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
-    """end_within_squeeze_margin_m: the navigator gets a squeeze inflation, and only the approach
+    """squeeze_approaches "last": the navigator gets a squeeze inflation, and only the approach
     that ends a query uses it, after its narrow rings and the plain nearest pose left the robot
     too far; every other approach stays on the plain map."""
     from types import SimpleNamespace
@@ -971,9 +977,9 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     runner = EpisodeRunner.__new__(EpisodeRunner)
-    runner.config = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=0.02)
+    runner.config = RunnerConfig(end_within_m=1.0, squeeze_approaches="last", squeeze_margin_m=0.03)
     nav_config = runner._navigator_config(rig_preset("default"))
-    assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
+    assert nav_config.squeeze_margin_m == 0.03 and nav_config.auto_squeeze is False
     drives = []  # squeeze flags
     at = [Pose2D(0.0, 0.0, 0.0)]
 
@@ -999,22 +1005,27 @@ def test_only_the_last_approach_squeezes_with_end_within_squeeze(monkeypatch):
     at[0] = Pose2D(0.0, 0.0, 0.0)
     assert runner._approach((3.0, 0.0, 0.5), 100.0) == "reached the nearest free pose" and drives == [False]
     drives.clear()
-    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=None), Pose2D(0.0, 0.0, 0.0), {}
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0, squeeze_approaches="none"), Pose2D(0.0, 0.0, 0.0), {}
     runner._end_near(goal, visit, 100.0)
     assert visit["approach_final"] == "reached the nearest free pose" and drives == [False]
     drives.clear()  # a narrow ring pose inside end_within_m: no squeeze pass
     monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=Pose2D(2.2, 0.0, 0.0), reason=""))
-    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0, end_within_squeeze_margin_m=0.02), Pose2D(0.0, 0.0, 0.0), {}
+    runner.config, at[0], visit = RunnerConfig(end_within_m=1.0), Pose2D(0.0, 0.0, 0.0), {}
     runner._end_near(goal, visit, 100.0)
     assert visit["approach_final"] == "reached" and drives == [False]
-    with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
-        RunnerConfig(end_within_m=None, end_within_squeeze_margin_m=0.02)
-    with pytest.raises(ScenarioError, match="end_within_squeeze_margin_m"):
-        RunnerConfig(end_within_m=1.2, end_within_squeeze_margin_m=0.02, approach_squeeze_margin_m=0.02)
+    # no last approach, so nothing squeezes: the navigator keeps its own defaults
+    runner.config = RunnerConfig(end_within_m=None)
+    without_last = runner._navigator_config(rig_preset("default"))
+    runner.config = RunnerConfig(squeeze_approaches="none")
+    assert without_last == runner._navigator_config(rig_preset("default")) and without_last.squeeze_margin_m is None
+    with pytest.raises(ScenarioError, match="squeeze_approaches"):
+        RunnerConfig(squeeze_approaches="first")
+    with pytest.raises(ScenarioError, match="squeeze_margin_m"):
+        RunnerConfig(squeeze_margin_m=float("nan"))
 
 
 def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(monkeypatch):
-    """approach_squeeze_margin_m: the navigator squeezes only when asked, and an approach that the
+    """squeeze_approaches "all": the navigator squeezes only when asked, and an approach that the
     plain inflation leaves unfinished runs again on the squeeze grid; the nearest free pose is
     chosen again when the map blocks it on the way."""
     from types import SimpleNamespace
@@ -1025,10 +1036,10 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     from scenarios.runner import EpisodeRunner, RunnerConfig
 
     runner = EpisodeRunner.__new__(EpisodeRunner)
-    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02, end_within_squeeze_margin_m=None)
+    runner.config = RunnerConfig(squeeze_approaches="all")  # with the default end_within_m, which it used to refuse
     nav_config = runner._navigator_config(rig_preset("default"))
     assert nav_config.squeeze_margin_m == 0.02 and nav_config.auto_squeeze is False
-    runner.config = RunnerConfig(end_within_squeeze_margin_m=None)
+    runner.config = RunnerConfig(squeeze_approaches="none")
     assert runner._navigator_config(rig_preset("default")).squeeze_margin_m is None
 
     drives = []  # (goal, squeeze)
@@ -1043,7 +1054,7 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     session = SimpleNamespace(nav=SimpleNamespace(goal_blocked=False, squeeze_inflation_m=0.245,
                                                   cost_grid=lambda squeeze=False: squeeze),
                               drive_to=drive_to, pose=lambda: robot, turn_to=lambda yaw, deadline: True)
-    runner.session, runner.config = session, RunnerConfig(approach_squeeze_margin_m=0.02, approach_nearest_retries=2, end_within_squeeze_margin_m=None)
+    runner.session, runner.config = session, RunnerConfig(squeeze_approaches="all", approach_nearest_retries=2)
     nearest = iter(Pose2D(1.0 + 0.1 * k, 0.0, 0.0) for k in range(20))
     monkeypatch.setattr(runner_module, "candidate_goal", lambda *a, **k: SimpleNamespace(pose=None, reason="none"))
     monkeypatch.setattr(runner_module, "nearest_reachable_pose", lambda grid, *a: next(nearest))
@@ -1051,11 +1062,11 @@ def test_an_approach_squeezes_only_when_the_safety_margin_keeps_the_robot_away(m
     assert [squeeze for _, squeeze in drives] == [False] * 3 + [True, True]
     assert len({goal for goal, _ in drives}) == len(drives)  # a new pose each time
     drives.clear()
-    runner.config = RunnerConfig(approach_squeeze_margin_m=0.02, end_within_squeeze_margin_m=None)  # no retries: one drive a pass
+    runner.config = RunnerConfig(squeeze_approaches="all")  # no retries: one drive a pass
     assert runner._approach((2.0, 0.0, 0.5), 100.0).startswith("squeezed: unreachable")
     assert [squeeze for _, squeeze in drives] == [False, True]
-    with pytest.raises(ScenarioError, match="approach_squeeze_margin_m"):
-        RunnerConfig(approach_squeeze_margin_m=-0.1)
+    with pytest.raises(ScenarioError, match="squeeze_margin_m"):
+        RunnerConfig(squeeze_margin_m=-0.1)
     with pytest.raises(ScenarioError, match="approach_nearest_retries"):
         RunnerConfig(approach_nearest_retries=-1)
 
