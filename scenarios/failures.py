@@ -18,6 +18,7 @@ STAGES: dict[str, str] = {
     "passed_over": "fine search lifted a goal on the target, and another goal was chosen",
     "goal_beside_target": "the chosen goal was within twice the goal tolerance of the target, not within it",
     "looked_not_seen": "a candidate's memory point lay on the target, and fine search lifted no goal on it",
+    "moved_away": "the target moved during the query, and no candidate visited lay on it where it went",
     "never_visited": "the memory held the target when the query began, and no candidate visited lay on it",
     "not_in_memory": "the memory held no mask near the target when the query began",
 }
@@ -44,6 +45,8 @@ def failure_stage(record: dict, tolerances: Tolerances = Tolerances()) -> str | 
         return "goal_beside_target"
     if any(_within(v.get("memory_error_m"), goal_m) for v in visits):
         return "looked_not_seen"
+    if record.get("target_moved_during_query"):  # the memory's rank at the start was of its old place
+        return "moved_away"
     if record.get("target_memory_rank") is None:
         return "not_in_memory"
     return "never_visited"

@@ -379,6 +379,16 @@ RUNNER_PRESETS = {
 }
 
 
+def _boxes_moved(before: list, after: list, tolerance_m: float = 0.05) -> bool:
+    """Whether the target boxes differ between two moments (one moved, came or went), beyond the
+    few centimetres a settling object shifts."""
+    if len(before) != len(after):
+        return True
+    key = lambda box: tuple(np.round(np.asarray(box[0], dtype=float), 2))
+    return any(float(np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float)).max()) > tolerance_m
+               for a, b in zip(sorted(before, key=key), sorted(after, key=key)))
+
+
 def _unreachable(visit: dict, reason: str) -> str:
     """A visit's view text when no pose stands in for the stored view, after why no nearer view
     was taken when one was tried."""
@@ -872,6 +882,7 @@ class EpisodeRunner:
         outcome.reason = reason
         # Score against where the target is now (a during-query event may have moved it).
         end_truth = self._truth(spec, start_true)
+        moved_during = _boxes_moved(truth.target_aabbs, end_truth.target_aabbs)
         truth.target_aabbs = end_truth.target_aabbs
         truth.relocated = end_truth.relocated or truth.relocated
         scores = measures.finish(outcome)
@@ -892,6 +903,8 @@ class EpisodeRunner:
                   "target_memory_score": None if rank_at_start[1] is None else round(rank_at_start[1], 4),
                   # ... and at its end, against where the target is then: did the search store it?
                   "target_memory_rank_end": rank_at_end[0],
+                  # The target moved (or went) during the query: the rank at its start was its old place's.
+                  "target_moved_during_query": moved_during,
                   "searched_again_s": None if searched_again_s is None else round(searched_again_s, 1),
                   "odometry_recoveries": session.rig.odometry_stats.recoveries,
                   "visits": self._score_visits(visits, truth)}

@@ -55,6 +55,7 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     assert rec["target_memory_rank"] is None or rec["target_memory_rank"] >= 1
     assert rec["target_memory_rank_end"] is None or rec["target_memory_rank_end"] >= 1
     assert isinstance(rec["odometry_recoveries"], int) and rec["odometry_recoveries"] >= 0
+    assert rec["target_moved_during_query"] is False  # the bowl moved before the query, not during it
     assert read_jsonl(folder / "out" / "queries.jsonl") == [json.loads(json.dumps(rec, sort_keys=True))]
     summary = json.loads((folder / "out" / "summary.json").read_text())
     for key in ("episodes", "queries", "success_rate", "spl", "mean_goal_error_m", "wall_s", "static", "relocated"):
@@ -66,6 +67,16 @@ def test_tiny_episode_is_scored_and_written(tiny_run):
     (explored,) = read_jsonl(folder / "out" / "explorations.jsonl")  # one line per episode
     assert explored["episode"] == "tiny" and explored["mode"] == "waypoints" and explored["wall_s"] > 0
     assert 0 < explored["sim_time_s"] <= 40.0 + 1.0 and explored["memory_entries"] > 0
+
+
+def test_a_target_box_that_moved_came_or_went_during_the_query_is_told_apart_from_one_settling():
+    from scenarios.runner import _boxes_moved
+
+    bowl, mug = ((1.0, 1.0, 0.7), (1.2, 1.2, 0.8)), ((3.0, 0.0, 0.7), (3.1, 0.1, 0.8))
+    settled = ((1.02, 1.0, 0.69), (1.22, 1.2, 0.79))
+    assert not _boxes_moved([bowl, mug], [mug, settled])  # any order; 2 cm is settling
+    assert _boxes_moved([bowl, mug], [mug, ((2.0, 1.0, 0.7), (2.2, 1.2, 0.8))])
+    assert _boxes_moved([bowl, mug], [mug]) and _boxes_moved([bowl], [])  # one went
 
 
 def test_recording_has_the_episode_streams(tiny_run):

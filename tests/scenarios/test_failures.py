@@ -28,6 +28,9 @@ def _visit(memory_error_m=None, goal_error_m=None) -> dict:
     (_record(0, goal_error_m=0.8, visits=[_visit(0.0, 0.8)], rank=2), "goal_beside_target"),
     (_record(0, goal_error_m=3.0, visits=[_visit(0.1, None), _visit(3.0, 3.0)], rank=1), "looked_not_seen"),
     (_record(0, goal_error_m=3.0, visits=[_visit(2.0, 3.0)], rank=4), "never_visited"),
+    # ranked first where it stood when the query began, then moved: not a search that missed it
+    (dict(_record(0, goal_error_m=3.0, visits=[_visit(2.0, 3.0)], rank=1), target_moved_during_query=True), "moved_away"),
+    (dict(_record(0, goal_error_m=3.0, visits=[_visit(0.1, None)], rank=1), target_moved_during_query=True), "looked_not_seen"),
     (_record(0, goal_error_m=None, visits=[_visit(2.0, None)], rank=None), "not_in_memory"),
 ])
 def test_a_failure_is_counted_at_the_first_stage_it_failed(record, stage):
