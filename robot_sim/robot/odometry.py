@@ -62,7 +62,8 @@ class ScanMatcherConfig:
     normal_neighbours: int = 8
     # sqrt(small/large eigenvalue) above which a patch has no usable line (a corner, a leg). 0.35
     # until session 52 also refused most of a wall that range noise and revisits had thickened
-    # into a band, and what it kept of the band fitted a rotated line (see fit_line_anchor).
+    # into a band, and what it kept of the band fitted a rotated line (see fit_line_anchor). 0.7
+    # did as well on the drives and on tuning-b (42 of 50 both, session 53), so 0.6 stays.
     max_normal_spread: float = 0.6
     max_iterations: int = 20
     correspondence_distances: tuple[float, ...] = (0.5, 0.3, 0.2, 0.15)
