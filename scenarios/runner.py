@@ -53,6 +53,7 @@ from scenarios.spec import EventSpec, QuerySpec, Scenario, uncounted_categories
 CANDIDATE_CHECKS = ("view", "object")
 SQUEEZE_SCOPES = ("none", "last", "all")  # RunnerConfig.squeeze_approaches
 GOAL_RANKS = ("fine", "memory", "fused")  # EpisodeRunner._GOAL_RANKERS maps each to its method
+UNVIEWABLE = "no reachable pose sees the candidate"  # a visit status: the robot never drove for the candidate
 
 
 @dataclass(frozen=True)
@@ -160,6 +161,11 @@ class RunnerConfig:
     close_look_cluster_m: float = 0.8  # stored masks this near a better one are the same place
     close_look_budget_s: float = 250.0
     max_candidates_visited: int = 8
+    # Candidates that no reachable pose sees (the robot never drove for them) do not count toward
+    # max_candidates_visited, up to this many a query. 0 = every candidate counts. Why: a fifth of
+    # the failures ended "at 8 candidates" with one to three of the eight never looked at
+    # (dynamic/205 q0: three of eight), the target ranked just behind them.
+    unviewable_candidates_free: int = 0
     # A look whose accepted goal lies on another object than the candidate's memory point counts
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
     # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
@@ -301,6 +307,8 @@ class RunnerConfig:
                                 f"{self.search_unseen_budget_s}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
+        if self.unviewable_candidates_free < 0:
+            raise ScenarioError(f"runner.unviewable_candidates_free: need >= 0, got {self.unviewable_candidates_free}")
         if self.view_goal_retries < 0:
             raise ScenarioError(f"runner.view_goal_retries: need >= 0, got {self.view_goal_retries}")
         if self.candidate_check not in CANDIDATE_CHECKS:
@@ -348,7 +356,8 @@ class RunnerConfig:
 # "end-within-squeeze" and "lifted-looks": session 46's screens (docs/scenarios.md).
 # "close-looks-end-within-squeeze": close looks (better views of far-seen objects before the
 # queries) with the squeezed last approach (stops within the stop radius), session 51's screen
-# and the default since.
+# and the default since. "unviewable-free": the default, with up to 4 candidates that no reachable
+# pose sees not counted toward max_candidates_visited (session 54's screen).
 _SESSION_50 = dict(close_look_m=0.0, close_look_cluster_m=0.5, close_look_budget_s=150.0,
                    end_within_m=None, squeeze_approaches="none")
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
@@ -376,6 +385,7 @@ RUNNER_PRESETS = {
     "end-within": lambda: _session_50_with(end_within_m=1.2),
     "end-within-squeeze": lambda: _session_50_with(**_END_WITHIN_SQUEEZE),
     "close-looks-end-within-squeeze": lambda: _session_50_with(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
+    "unviewable-free": lambda: RunnerConfig(unviewable_candidates_free=4),
 }
 
 
@@ -804,7 +814,7 @@ class EpisodeRunner:
         reason = "no memory entries"
         # Never more than a quarter of a short query's time: the candidates come first.
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
-        while session.sim_time < search_end and len(visits) < self.config.max_candidates_visited:
+        while session.sim_time < search_end and self._counted_visits(visits) < self.config.max_candidates_visited:
             self.thread.flush()
             pose = session.sense()
             plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
@@ -840,7 +850,7 @@ class EpisodeRunner:
             if visit["status"] != "looked":
                 reason = visit["status"]
         else:
-            if len(visits) >= self.config.max_candidates_visited:
+            if self._counted_visits(visits) >= self.config.max_candidates_visited:
                 reason = f"checked {len(visits)} candidates"
             else:
                 reason = "time limit"
@@ -917,6 +927,12 @@ class EpisodeRunner:
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
 
+    def _counted_visits(self, visits: list[dict]) -> int:
+        """The visits that count toward max_candidates_visited: all but the first
+        unviewable_candidates_free that no reachable pose saw."""
+        unviewable = sum(1 for v in visits if v.get("status") == UNVIEWABLE)
+        return len(visits) - min(unviewable, self.config.unviewable_candidates_free)
+
     def _navigator_config(self, rig_config):
         """The robot's navigation limits; unless squeeze_approaches is "none", a squeeze inflation
         that only the object approaches (or only the query's last one) ask for."""
@@ -934,7 +950,7 @@ class EpisodeRunner:
         for attempt in range(self.config.view_goal_retries + 1):
             goal = self._reachable_view(cand, self.session.pose() if attempt else pose, visit)
             if goal is None:
-                visit["status"] = "no reachable pose sees the candidate"
+                visit["status"] = UNVIEWABLE
                 return "done"
             status, why = self.session.drive_to(goal, search_end)
             if status != "unreachable" or not self.session.nav.goal_blocked:
