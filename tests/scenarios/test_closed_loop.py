@@ -707,6 +707,7 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("lifted-looks") == dataclasses.replace(before, lifted_goal_counts_as_look=True)
     assert runner_preset("end-within") == dataclasses.replace(before, end_within_m=1.2)
     assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, squeeze_approaches="last")
+    assert runner_preset("unviewable-free") == RunnerConfig(unviewable_candidates_free=4)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -896,6 +897,30 @@ def test_a_view_pose_that_became_blocked_on_the_way_is_chosen_again():
     assert visit["status"].startswith("navigation unreachable") and len(drives) == 1
     with pytest.raises(ScenarioError, match="view_goal_retries"):
         RunnerConfig(view_goal_retries=-1)
+
+
+def test_candidates_no_reachable_pose_sees_need_not_count_toward_the_visit_limit():
+    """A candidate the robot never drove for (no reachable pose sees it) leaves the limit's slot
+    to the next one, up to unviewable_candidates_free a query; drives that failed still count."""
+    from types import SimpleNamespace
+
+    from navigation.types import Pose2D
+    from scenarios.runner import UNVIEWABLE, EpisodeRunner, RunnerConfig
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.session, runner.config, runner._looked_scores = SimpleNamespace(), RunnerConfig(unviewable_candidates_free=2), []
+    runner._reachable_view = lambda cand, robot, visit: None
+    visit = {}
+    assert runner._check_view(SimpleNamespace(object_xyz=None, score=0.3), Pose2D(0, 0, 0), None, visit, 10.0, 20.0,
+                              [], [], []) == "done"
+    assert visit["status"] == UNVIEWABLE
+    looked, unviewable, stuck = {"status": "looked"}, {"status": UNVIEWABLE}, {"status": "navigation stuck (blocked)"}
+    assert runner._counted_visits([looked, unviewable, stuck]) == 2
+    assert runner._counted_visits([unviewable] * 3 + [looked]) == 2  # only the first two are free
+    runner.config = RunnerConfig()  # the default: every candidate counts
+    assert runner._counted_visits([looked, unviewable, stuck]) == 3
+    with pytest.raises(ScenarioError, match="unviewable_candidates_free"):
+        RunnerConfig(unviewable_candidates_free=-1)
 
 
 def test_a_goal_lifted_on_another_object_counts_as_a_look_at_it():
