@@ -166,6 +166,16 @@ class RunnerConfig:
     # the failures ended "at 8 candidates" with one to three of the eight never looked at
     # (dynamic/205 q0: three of eight), the target ranked just behind them.
     unviewable_candidates_free: int = 0
+    # The memory's best candidate when the query began was looked at, and its look scored at
+    # least refuted_drop below the memory's score (or lifted nothing): the place no longer shows
+    # what the memory stored, so the target has likely moved. Then at most this many more
+    # candidates are checked before the search of places unseen during the query (needs
+    # search_unseen_checks > 0) takes the time left. None = off. Why: over the session 52-53
+    # records the first two looks refuted the memory's best candidate in 31 of 101 relocated-
+    # target queries and 8 of 99 static ones; the relocated failures among them spent their
+    # remaining candidates on look-alikes (dynamic/203 q0: seven).
+    refuted_candidates_left: int | None = None
+    refuted_drop: float = 0.2
     # A look whose accepted goal lies on another object than the candidate's memory point counts
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
     # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
@@ -307,6 +317,11 @@ class RunnerConfig:
                                 f"{self.search_unseen_budget_s}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
+        if self.refuted_candidates_left is not None and (self.refuted_candidates_left < 0 or self.search_unseen_checks <= 0):
+            raise ScenarioError(f"runner.refuted_candidates_left: need None (off), or >= 0 with search_unseen_checks > 0 (the "
+                                f"search it hands the time to), got {self.refuted_candidates_left} and {self.search_unseen_checks}")
+        if not 0.0 <= self.refuted_drop <= 2.0:
+            raise ScenarioError(f"runner.refuted_drop: need 0 <= drop <= 2 (cosines), got {self.refuted_drop}")
         if self.unviewable_candidates_free < 0:
             raise ScenarioError(f"runner.unviewable_candidates_free: need >= 0, got {self.unviewable_candidates_free}")
         if self.view_goal_retries < 0:
@@ -357,7 +372,9 @@ class RunnerConfig:
 # "close-looks-end-within-squeeze": close looks (better views of far-seen objects before the
 # queries) with the squeezed last approach (stops within the stop radius), session 51's screen
 # and the default since. "unviewable-free": the default, with up to 4 candidates that no reachable
-# pose sees not counted toward max_candidates_visited (session 54's screen).
+# pose sees not counted toward max_candidates_visited (session 54's screen, not kept).
+# "refuted-search": the default with the search where the score rose, bounded to 60 s, begun
+# after three more candidates once a look refuted the memory's best place (session 54).
 _SESSION_50 = dict(close_look_m=0.0, close_look_cluster_m=0.5, close_look_budget_s=150.0,
                    end_within_m=None, squeeze_approaches="none")
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
@@ -386,6 +403,7 @@ RUNNER_PRESETS = {
     "end-within-squeeze": lambda: _session_50_with(**_END_WITHIN_SQUEEZE),
     "close-looks-end-within-squeeze": lambda: _session_50_with(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
     "unviewable-free": lambda: RunnerConfig(unviewable_candidates_free=4),
+    "refuted-search": lambda: RunnerConfig(**_SEARCH_CHANGED, search_unseen_budget_s=60.0, refuted_candidates_left=3),
 }
 
 
@@ -814,7 +832,9 @@ class EpisodeRunner:
         reason = "no memory entries"
         # Never more than a quarter of a short query's time: the candidates come first.
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
-        while session.sim_time < search_end and self._counted_visits(visits) < self.config.max_candidates_visited:
+        visit_limit = self.config.max_candidates_visited  # lowered once the memory's best place is refuted
+        best_at_start: float | None = None  # the memory's best candidate score when the query began
+        while session.sim_time < search_end and self._counted_visits(visits) < visit_limit:
             self.thread.flush()
             pose = session.sense()
             plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
@@ -832,6 +852,8 @@ class EpisodeRunner:
                 reason = "no candidate left" if visited else "no memory entries"
                 break
             cand = plan.candidates[0]
+            if best_at_start is None:
+                best_at_start = max(c.score for c in plan.candidates)
             visited.add(cand.key)
             visit = {"cell": [int(k) for k in cand.key[:2]], "coarse_score": round(float(cand.score), 4)}
             visits.append(visit)
@@ -849,8 +871,11 @@ class EpisodeRunner:
                 break
             if visit["status"] != "looked":
                 reason = visit["status"]
+            elif visit_limit == self.config.max_candidates_visited and self._refutes(visit, cand, best_at_start):
+                visit_limit = min(visit_limit, self._counted_visits(visits) + self.config.refuted_candidates_left)
+                visit["refuted"] = True
         else:
-            if self._counted_visits(visits) >= self.config.max_candidates_visited:
+            if self._counted_visits(visits) >= visit_limit:
                 reason = f"checked {len(visits)} candidates"
             else:
                 reason = "time limit"
@@ -926,6 +951,13 @@ class EpisodeRunner:
             for key in ("success", "spl", "candidates_visited", "time_s"):
                 self.log.rl.log_scalar(self.log.rec, f"query/{key}", record[key] or 0.0)
         return record
+
+    def _refutes(self, visit: dict, cand, best_at_start: float) -> bool:
+        """Whether this look says the memory's best place no longer holds what it stored."""
+        if self.config.refuted_candidates_left is None or cand.score < best_at_start - 0.02:
+            return False
+        fine = visit.get("fine_score")
+        return fine is None or fine < cand.score - self.config.refuted_drop
 
     def _counted_visits(self, visits: list[dict]) -> int:
         """The visits that count toward max_candidates_visited: all but the first

@@ -708,6 +708,8 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("end-within") == dataclasses.replace(before, end_within_m=1.2)
     assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, squeeze_approaches="last")
     assert runner_preset("unviewable-free") == RunnerConfig(unviewable_candidates_free=4)
+    refuted = runner_preset("refuted-search")
+    assert refuted.refuted_candidates_left == 3 and refuted.search_unseen_budget_s == 60.0 and refuted.search_unseen_gain > 0
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -921,6 +923,28 @@ def test_candidates_no_reachable_pose_sees_need_not_count_toward_the_visit_limit
     assert runner._counted_visits([looked, unviewable, stuck]) == 3
     with pytest.raises(ScenarioError, match="unviewable_candidates_free"):
         RunnerConfig(unviewable_candidates_free=-1)
+
+
+def test_a_look_that_refutes_the_memorys_best_place_hands_the_time_to_the_search_again():
+    """Only a look at the memory's best candidate (within 0.02 of the best score at the query's
+    start) that scored refuted_drop below it, or lifted nothing, says the target moved."""
+    from types import SimpleNamespace
+
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    runner = EpisodeRunner.__new__(EpisodeRunner)
+    runner.config = RunnerConfig(search_unseen_checks=4, refuted_candidates_left=3, refuted_drop=0.2)
+    best = SimpleNamespace(score=0.55)
+    assert runner._refutes({"fine_score": 0.30}, best, 0.56)
+    assert runner._refutes({"fine_score": None}, best, 0.56)  # lifted nothing
+    assert not runner._refutes({"fine_score": 0.40}, best, 0.56)  # seen about as the memory stored it
+    assert not runner._refutes({"fine_score": 0.10}, SimpleNamespace(score=0.40), 0.56)  # not the best place
+    runner.config = RunnerConfig(search_unseen_checks=4)  # off
+    assert not runner._refutes({"fine_score": None}, best, 0.56)
+    with pytest.raises(ScenarioError, match="refuted_candidates_left"):
+        RunnerConfig(refuted_candidates_left=3)  # no search to hand the time to
+    with pytest.raises(ScenarioError, match="refuted_drop"):
+        RunnerConfig(refuted_drop=-0.1)
 
 
 def test_a_goal_lifted_on_another_object_counts_as_a_look_at_it():
