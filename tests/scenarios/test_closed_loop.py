@@ -802,6 +802,22 @@ def test_no_confident_match_searches_the_places_unseen_during_the_query():
     assert rec["searched_again_s"] > 0
 
 
+def test_a_refuted_best_place_starts_the_search_again_after_refuted_candidates_left(monkeypatch):
+    """Once a look refutes the memory's best place, at most refuted_candidates_left more
+    candidates are checked (here none) before the search of the places unseen during the query;
+    the refutation rule itself is the test above, forced here on the first look."""
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    monkeypatch.setattr(EpisodeRunner, "_refutes", lambda self, visit, cand, best: True)
+    spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
+    config = RunnerConfig(search_unseen_checks=4, look_within_m=0.0, close_look_m=0.0, refuted_candidates_left=0)
+    (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
+    first, searched = rec["visits"][:1], rec["visits"][1:]
+    assert first[0].get("refuted") and "search" not in first[0], rec["visits"]
+    assert searched and all(v["search"] == "unseen" for v in searched), rec["visits"]
+    assert rec["goal_error_m"] is not None, rec["reason"]
+
+
 def test_searching_again_stops_at_its_budget():
     """search_unseen_budget_s bounds the search again: with a budget shorter than the period at
     which it asks the memory, it checks nothing and ends after its budget, not at the search end."""
