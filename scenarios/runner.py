@@ -164,7 +164,9 @@ class RunnerConfig:
     # Candidates that no reachable pose sees (the robot never drove for them) do not count toward
     # max_candidates_visited, up to this many a query. 0 = every candidate counts. Why: a fifth of
     # the failures ended "at 8 candidates" with one to three of the eight never looked at
-    # (dynamic/205 q0: three of eight), the target ranked just behind them.
+    # (dynamic/205 q0: three of eight), the target ranked just behind them. Off: on tuning-b with
+    # 4 (preset unviewable-free), 42 -> 42 of 50 (+2 -2); none of the four ninth looks landed on a
+    # target (session 54, docs/scenarios.md).
     unviewable_candidates_free: int = 0
     # The memory's best candidate when the query began was looked at, and its look scored at
     # least refuted_drop below the memory's score (or lifted nothing): the place no longer shows
@@ -173,7 +175,9 @@ class RunnerConfig:
     # search_unseen_checks > 0) takes the time left. None = off. Why: over the session 52-53
     # records the first two looks refuted the memory's best candidate in 31 of 101 relocated-
     # target queries and 8 of 99 static ones; the relocated failures among them spent their
-    # remaining candidates on look-alikes (dynamic/203 q0: seven).
+    # remaining candidates on look-alikes (dynamic/203 q0: seven). Off: with 3 and the search
+    # bounded to 60 s (preset refuted-search), tuning-b 42 -> 42 of 50 (+2 -2), queries 22 %
+    # longer; the cut lost a target the memory stored during the query (session 54).
     refuted_candidates_left: int | None = None
     refuted_drop: float = 0.2
     # A look whose accepted goal lies on another object than the candidate's memory point counts
