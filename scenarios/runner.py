@@ -958,6 +958,7 @@ class EpisodeRunner:
 
     def _refutes(self, visit: dict, cand, best_at_start: float) -> bool:
         """Whether this look says the memory's best place no longer holds what it stored."""
+        # within 0.02 of the best score: the memory re-ranks as it ingests, a cosine's third digit
         if self.config.refuted_candidates_left is None or cand.score < best_at_start - 0.02:
             return False
         fine = visit.get("fine_score")
