@@ -379,6 +379,10 @@ class RunnerConfig:
 # pose sees not counted toward max_candidates_visited (session 54's screen, not kept).
 # "refuted-search": the default with the search where the score rose, bounded to 60 s, begun
 # after three more candidates once a look refuted the memory's best place (session 54).
+# "slots-and-duels": the default with the three options that no tuning-b screen found harmful
+# stacked (session 55): lifted goals count as looks and unviewable candidates free their slot (so
+# the eight candidates reach further down the memory's list), and a close-up that lifts nothing
+# duels the runners-up within 0.02 (the final choice among them).
 _SESSION_50 = dict(close_look_m=0.0, close_look_cluster_m=0.5, close_look_budget_s=150.0,
                    end_within_m=None, squeeze_approaches="none")
 _CLOSE_LOOKS = dict(close_look_m=1.2, close_look_cluster_m=0.8, close_look_budget_s=250.0)
@@ -407,6 +411,7 @@ RUNNER_PRESETS = {
     "end-within-squeeze": lambda: _session_50_with(**_END_WITHIN_SQUEEZE),
     "close-looks-end-within-squeeze": lambda: _session_50_with(**_CLOSE_LOOKS, **_END_WITHIN_SQUEEZE),
     "unviewable-free": lambda: RunnerConfig(unviewable_candidates_free=4),
+    "slots-and-duels": lambda: RunnerConfig(lifted_goal_counts_as_look=True, unviewable_candidates_free=4, close_duel_margin=0.02),
     "refuted-search": lambda: RunnerConfig(**_SEARCH_CHANGED, search_unseen_budget_s=60.0, refuted_candidates_left=3),
 }
 

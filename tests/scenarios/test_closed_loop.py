@@ -708,6 +708,8 @@ def test_runner_presets_are_named_configs():
     assert runner_preset("end-within") == dataclasses.replace(before, end_within_m=1.2)
     assert runner_preset("end-within-squeeze") == dataclasses.replace(before, end_within_m=1.2, squeeze_approaches="last")
     assert runner_preset("unviewable-free") == RunnerConfig(unviewable_candidates_free=4)
+    assert runner_preset("slots-and-duels") == RunnerConfig(lifted_goal_counts_as_look=True, unviewable_candidates_free=4,
+                                                            close_duel_margin=0.02)
     refuted = runner_preset("refuted-search")
     assert refuted.refuted_candidates_left == 3 and refuted.search_unseen_budget_s == 60.0 and refuted.search_unseen_gain > 0
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
