@@ -74,7 +74,11 @@ class TrainConfig:
     # 1.0 (tuned on bench seeds 4-11 with one head: reference-image top-1 0.62 -> 0.70, text top-1
     # 0.72 -> 0.73; 0.5 and 2.0 gave about the same).
     image_to_image_weight: float = 1.0
-    text_pool: int = 1024  # random negative texts per step (besides each crop's positive)
+    text_pool: int = 1024  # random negative texts per step (besides each crop's positive); 0 = every text
+    # Cosine subtracted from each crop's positive texts' similarity in the image -> text term (an
+    # additive margin, as CosFace): a crop must beat its look-alikes' texts (a bottle's, for a vase)
+    # by this much before the loss lets go of it. 0 = plain InfoNCE (the committed head).
+    positive_margin: float = 0.0
     # Heads trained from seeds seed, seed+1, ... and merged into one wider head whose output is
     # the sum of theirs (each scaled to unit mean output norm): an ensemble at one head's cost.
     ensemble: int = 3
@@ -95,6 +99,9 @@ class TrainConfig:
             raise ScenarioError(f"train-encoder: tune_from_block must be in [0, 15], got {self.tune_from_block}")
         if self.mask_pass not in MASK_PASSES:
             raise ScenarioError(f"train-encoder: unknown mask pass {self.mask_pass!r}; valid: {', '.join(sorted(MASK_PASSES))}")
+        if self.text_pool < 0 or not 0 <= self.positive_margin < 1:
+            raise ScenarioError(f"train-encoder: need text_pool >= 0 and positive_margin in [0, 1), got "
+                                f"{self.text_pool} and {self.positive_margin}")
         if self.tune_lr <= 0:
             raise ScenarioError(f"train-encoder: tune_lr must be > 0, got {self.tune_lr}")
         try:  # a head the perception config could not load is not worth training
@@ -367,9 +374,12 @@ def _fit(cfg: TrainConfig, n: int, embed, params, crop_label: np.ndarray, pos: n
             # One positive text per crop, plus a random share of all texts as negatives: the
             # full 4k-text softmax costs 4x more per step for the same ranking signal.
             choice = torch.multinomial(p_all.float(), 1).squeeze(1)
-            pool = torch.unique(torch.cat([choice, torch.from_numpy(rng.choice(n_texts, cfg.text_pool, replace=False))]))
-            logits = z @ t_emb[pool].T / cfg.temperature
+            if cfg.text_pool and cfg.text_pool < n_texts:
+                pool = torch.unique(torch.cat([choice, torch.from_numpy(rng.choice(n_texts, cfg.text_pool, replace=False))]))
+            else:
+                pool = torch.arange(n_texts)
             p = p_all[:, pool]
+            logits = (z @ t_emb[pool].T - cfg.positive_margin * p.float()) / cfg.temperature
             loss_i2t = (torch.logsumexp(logits, 1) - torch.logsumexp(torch.where(p, logits, neg_inf), 1)).mean()
             # text -> image: each crop's chosen positive text, ranked against every crop in the batch.
             t2i = (z @ t_emb[choice].T / cfg.temperature).T  # [text_k, crop_j]

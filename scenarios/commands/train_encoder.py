@@ -39,6 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--tune-from-block", type=non_negative_int, default=d.tune_from_block,
                    help="fine-tune the backbone's MBConv blocks from this one on (0 = frozen backbone, 15 = last block only)")
     p.add_argument("--tune-lr", type=float, default=d.tune_lr, help="learning rate of the fine-tuned backbone layers")
+    p.add_argument("--text-pool", type=non_negative_int, default=d.text_pool,
+                   help="negative texts drawn per step for the image -> text term (0 = every training text)")
+    p.add_argument("--positive-margin", type=float, default=d.positive_margin,
+                   help="cosine margin a crop's positive texts must win by in the image -> text term (0 = none)")
     p.add_argument("--out", type=Path, default=DEFAULT_HEAD, help="where to write the head (.npz)")
     p.add_argument("--cache-dir", type=Path, default=DEFAULT_CACHE, help="backbone-feature cache")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
@@ -50,5 +54,6 @@ def run(args: argparse.Namespace) -> dict:
                                                detail_fraction=args.detail_fraction), epochs=args.epochs,
                       hidden=args.hidden, n_augment_apartments=args.augment_apartments,
                       n_mask_apartments=args.mask_apartments, mask_pass=args.mask_pass, ensemble=max(1, args.ensemble),
-                      tune_from_block=args.tune_from_block, tune_lr=args.tune_lr, crop_size_px=args.crop_size)
+                      tune_from_block=args.tune_from_block, tune_lr=args.tune_lr, crop_size_px=args.crop_size,
+                      text_pool=args.text_pool, positive_margin=args.positive_margin)
     return run_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -89,3 +89,40 @@ def test_tune_from_block_outside_the_backbone_is_refused():
 def test_a_crop_size_perception_would_refuse_is_refused_before_training():
     with pytest.raises(ScenarioError, match="crop_size_px"):
         TrainConfig(crop_size_px=16)
+
+
+def _look_alike_gap(cfg: TrainConfig) -> float:
+    """Two categories whose texts nearly coincide (cos 0.9, a vase's and a bottle's): the mean
+    cosine by which a trained head puts each crop nearer its own text than the other's."""
+    from falh.models.embedded import ProjectionHead
+    from scenarios.encoder_training import train_head
+
+    rng = np.random.default_rng(1)
+    base = rng.normal(size=384)
+    other = rng.normal(size=384)
+    other -= other @ base / (base @ base) * base
+    texts = np.stack([base / np.linalg.norm(base), 0.9 * base / np.linalg.norm(base) + np.sqrt(1 - 0.81) * other / np.linalg.norm(other),
+                      *rng.normal(size=(4, 384))]).astype(np.float32)
+    texts /= np.linalg.norm(texts, axis=1, keepdims=True)
+    centres = rng.normal(size=(2, 1280))
+    label = np.arange(256) % 2
+    feats = (centres[label] + 2.0 * rng.normal(size=(256, 1280))).astype(np.float32)
+    pos = np.zeros((2, len(texts)), bool)
+    pos[[0, 1], [0, 1]] = True
+    arrays = train_head(cfg, feats, label, pos, texts, lambda msg: None)
+    head = ProjectionHead({**arrays, "crop_size": np.array(96)}, source=None)
+    z = head(feats)
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    own, wrong = texts[label], texts[1 - label]
+    return float(np.mean(np.sum(z * own, 1) - np.sum(z * wrong, 1)))
+
+
+def test_a_positive_margin_pushes_crops_further_from_a_look_alikes_text():
+    plain = TrainConfig(epochs=4, batch=64, ensemble=1, tune_from_block=0, text_pool=0, image_to_image_weight=0.0)
+    assert _look_alike_gap(dataclasses.replace(plain, positive_margin=0.2)) > _look_alike_gap(plain) + 0.01
+
+
+@pytest.mark.parametrize("changes", [{"positive_margin": -0.1}, {"positive_margin": 1.0}, {"text_pool": -1}])
+def test_a_margin_or_text_pool_out_of_range_is_refused(changes):
+    with pytest.raises(ScenarioError, match="text_pool >= 0 and positive_margin"):
+        TrainConfig(**changes)
