@@ -1,6 +1,6 @@
 """Train the projection head: frozen EfficientNet-Lite0 features -> the frozen MiniLM text space.
 
-Loss: multi-positive InfoNCE in both directions. Image -> text over every training text (a crop's
+Loss: multi-positive InfoNCE in both directions. Image -> text over a pool of training texts (a crop's
 positives are the texts that describe its category with its colour or with no colour; texts of
 its category with another colour are negatives, which is what makes colour words matter).
 Text -> image over the batch (a query must rank its object above walls, furniture and other
