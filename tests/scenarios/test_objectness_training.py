@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import numpy as np
 
@@ -44,3 +45,14 @@ def test_the_committed_map_finds_most_objects_of_a_validation_apartment_and_litt
     scores = validate(prob[:, ::2, ::2], labels[:, ::2, ::2], np.array(frames.noisy), ObjectnessTrainConfig())
     assert scores["all_objects_found"] >= 0.5
     assert scores["all_structure_as_object"] <= 0.02
+
+
+def test_the_command_renders_the_number_of_views_it_is_asked_for(tmp_path, capsys):
+    from scenarios import cli
+
+    argv = ["train-objectness", "--train-apartments", "1", "--val-apartments", "1", "--epochs", "1", "--views", "3",
+            "--cache-dir", str(tmp_path / "cache"), "--out", str(tmp_path / "map.npz"), "--json"]
+    assert cli.main(argv) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["train_frames"] == 3 and report["val_frames"] == 3
+    ObjectnessMap(tmp_path / "map.npz")
