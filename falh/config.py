@@ -369,6 +369,12 @@ PRESETS: dict[str, FalhConfig] = {
     # The paper's top-K cells however often their object was looked at (no
     # localizer.max_looks_per_object).
     "every-look": FalhConfig(localizer=LocalizerConfig(max_looks_per_object=0)),
+    # Candidates that are objects, not cells (localizer.object_separation_m 0.4): cells whose best
+    # masks lie within 0.4 m of a better cell's are one object, so the top-K are K objects and an
+    # object looked at once leaves the plan. An early screen, with far weaker perception and
+    # search, gave static 8/30 against 13/30 (docs/scenarios.md, "Object candidates and
+    # squeezing"); session 56 screens it again on tuning-b.
+    "object-candidates": FalhConfig(localizer=LocalizerConfig(object_separation_m=0.4)),
     # Crops from the 424x240 colour alone (perception.detail_crops off), as before session 30:
     # no detail image is rendered.
     "plain-crops": FalhConfig(perception=PerceptionConfig(detail_crops="off")),

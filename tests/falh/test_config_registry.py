@@ -48,7 +48,7 @@ def test_bad_overrides_name_the_field(data, words):
 
 
 def test_unknown_preset_lists_valid():
-    with pytest.raises(FalhError, match="default, dimmed-crops, embedded, every-look, fast, oracle-masks, paper, plain-crops, retain, retain-forget, test-doubles, untrimmed"):
+    with pytest.raises(FalhError, match="default, dimmed-crops, embedded, every-look, fast, object-candidates, oracle-masks, paper, plain-crops, retain, retain-forget, test-doubles, untrimmed"):
         preset("nope")
 
 
