@@ -373,7 +373,8 @@ PRESETS: dict[str, FalhConfig] = {
     # masks lie within 0.4 m of a better cell's are one object, so the top-K are K objects and an
     # object looked at once leaves the plan. An early screen, with far weaker perception and
     # search, gave static 8/30 against 13/30 (docs/scenarios.md, "Object candidates and
-    # squeezing"); session 56 screens it again on tuning-b.
+    # squeezing"). Session 56, tuning-b: 42 -> 41 of 50 (relocated +3 -1, static +0 -3), queries
+    # 37 % longer; not the default.
     "object-candidates": FalhConfig(localizer=LocalizerConfig(object_separation_m=0.4)),
     # Crops from the 424x240 colour alone (perception.detail_crops off), as before session 30:
     # no detail image is rendered.
