@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from dataclasses import replace
 from pathlib import Path
 
 from falh.models.config import DEFAULT_OBJECTNESS
@@ -35,5 +34,5 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict:
     cfg = ObjectnessTrainConfig(seed=args.seed, n_train_apartments=args.train_apartments,
                                 n_val_apartments=args.val_apartments, epochs=args.epochs, widths=args.widths,
-                                data=replace(ObjectnessDataConfig(), views_per_apartment=args.views))
+                                data=ObjectnessDataConfig(views_per_apartment=args.views))
     return run_objectness_training(cfg, args.cache_dir, args.out, log=lambda msg: print(msg, file=sys.stderr, flush=True))
