@@ -180,6 +180,14 @@ class RunnerConfig:
     # longer; the cut lost a target the memory stored during the query (session 54).
     refuted_candidates_left: int | None = None
     refuted_drop: float = 0.2
+    # Once a look refutes the memory's best place (as above), the candidates for the rest of the
+    # query are objects, not cells: cells whose best masks lie within this distance of each other
+    # (or of an object already looked at) collapse into one (localizer.object_separation_m).
+    # None = off, the paper's cells throughout. Why: object candidates alone (FALH preset
+    # object-candidates) looked at 2.36 distinct objects a query against 1.84 and gained relocated
+    # targets (+3 -1 on tuning-b), but lost static ones (+0 -3) whose cells were confident views
+    # of one object; a refuted best place is where the target has likely moved (session 57).
+    refuted_object_separation_m: float | None = None
     # A look whose accepted goal lies on another object than the candidate's memory point counts
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
     # memory point. Why: in e3fa5d4's dynamic run, 8 queries spent 12 of their visits on an
@@ -321,6 +329,10 @@ class RunnerConfig:
                                 f"{self.search_unseen_budget_s}")
         if self.approach_nearest_retries < 0:
             raise ScenarioError(f"runner.approach_nearest_retries: need >= 0, got {self.approach_nearest_retries}")
+        if self.refuted_object_separation_m is not None and not (
+                math.isfinite(self.refuted_object_separation_m) and self.refuted_object_separation_m > 0):
+            raise ScenarioError(f"runner.refuted_object_separation_m: need None (off) or > 0 (metres), "
+                                f"got {self.refuted_object_separation_m}")
         if self.refuted_candidates_left is not None and (self.refuted_candidates_left < 0 or self.search_unseen_checks <= 0):
             raise ScenarioError(f"runner.refuted_candidates_left: need None (off), or >= 0 with search_unseen_checks > 0 (the "
                                 f"search it hands the time to), got {self.refuted_candidates_left} and {self.search_unseen_checks}")
@@ -379,6 +391,8 @@ class RunnerConfig:
 # pose sees not counted toward max_candidates_visited (session 54's screen, not kept).
 # "refuted-search": the default with the search where the score rose, bounded to 60 s, begun
 # after three more candidates once a look refuted the memory's best place (session 54).
+# "refuted-objects": the default, with object candidates (0.4 m apart) once a look refuted the
+# memory's best place (session 57).
 # "slots-and-duels": the default with the three options that no tuning-b screen found harmful
 # stacked (session 55): lifted goals count as looks and unviewable candidates free their slot (so
 # the eight candidates reach further down the memory's list), and a close-up that lifts nothing
@@ -413,6 +427,7 @@ RUNNER_PRESETS = {
     "unviewable-free": lambda: RunnerConfig(unviewable_candidates_free=4),
     "slots-and-duels": lambda: RunnerConfig(lifted_goal_counts_as_look=True, unviewable_candidates_free=4, close_duel_margin=0.02),
     "refuted-search": lambda: RunnerConfig(**_SEARCH_CHANGED, search_unseen_budget_s=60.0, refuted_candidates_left=3),
+    "refuted-objects": lambda: RunnerConfig(refuted_object_separation_m=0.4),
 }
 
 
@@ -843,10 +858,12 @@ class EpisodeRunner:
         search_end = deadline - min(self.config.final_approach_reserve_s, 0.25 * spec.time_limit_s)
         visit_limit = self.config.max_candidates_visited  # lowered once the memory's best place is refuted
         best_at_start: float | None = None  # the memory's best candidate score when the query began
+        localizer = self.localizer  # the object localizer once the memory's best place is refuted
+        refuted = False
         while session.sim_time < search_end and self._counted_visits(visits) < visit_limit:
             self.thread.flush()
             pose = session.sense()
-            plan = self.localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
+            plan = localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
                                        self._looked_scores, waits)
             passed_over(plan, waits)
             self._log_plan(encoded, plan)
@@ -868,7 +885,7 @@ class EpisodeRunner:
             visits.append(visit)
             if cand.object_xyz is not None:
                 visit["memory_xyz"] = [round(float(v), 3) for v in cand.object_xyz]
-            if cand.object_xyz is not None and self.localizer.config.object_separation_m > 0:
+            if cand.object_xyz is not None and localizer.config.object_separation_m > 0:
                 checked.append(cand.object_xyz)
                 if self.config.candidate_check == "object":
                     found, confirmed = self._check_object(cand, encoded, visit, search_end)
@@ -880,9 +897,13 @@ class EpisodeRunner:
                 break
             if visit["status"] != "looked":
                 reason = visit["status"]
-            elif visit_limit == self.config.max_candidates_visited and self._refutes(visit, cand, best_at_start):
-                visit_limit = min(visit_limit, self._counted_visits(visits) + self.config.refuted_candidates_left)
-                visit["refuted"] = True
+            elif not refuted and self._refutes(visit, cand, best_at_start):
+                refuted = visit["refuted"] = True
+                if self.config.refuted_candidates_left is not None:
+                    visit_limit = min(visit_limit, self._counted_visits(visits) + self.config.refuted_candidates_left)
+                if self.config.refuted_object_separation_m is not None:
+                    localizer = self._object_localizer()
+                    checked.extend(looked)  # an object looked at already is no object candidate
         else:
             if self._counted_visits(visits) >= visit_limit:
                 reason = f"checked {len(visits)} candidates"
@@ -964,10 +985,17 @@ class EpisodeRunner:
     def _refutes(self, visit: dict, cand, best_at_start: float) -> bool:
         """Whether this look says the memory's best place no longer holds what it stored."""
         # within 0.02 of the best score: the memory re-ranks as it ingests, a cosine's third digit
-        if self.config.refuted_candidates_left is None or cand.score < best_at_start - 0.02:
+        if (self.config.refuted_candidates_left is None and self.config.refuted_object_separation_m is None
+                or cand.score < best_at_start - 0.02):
             return False
         fine = visit.get("fine_score")
         return fine is None or fine < cand.score - self.config.refuted_drop
+
+    def _object_localizer(self) -> CoarseLocalizer:
+        """The query's localizer with object candidates (runner.refuted_object_separation_m)."""
+        base = self.localizer
+        config = dataclasses.replace(base.config, object_separation_m=self.config.refuted_object_separation_m)
+        return CoarseLocalizer(base.source, base.image_encoder, base.text_encoder, config, base.distance)
 
     def _counted_visits(self, visits: list[dict]) -> int:
         """The visits that count toward max_candidates_visited: all but the first

@@ -712,6 +712,7 @@ def test_runner_presets_are_named_configs():
                                                             close_duel_margin=0.02)
     refuted = runner_preset("refuted-search")
     assert refuted.refuted_candidates_left == 3 and refuted.search_unseen_budget_s == 60.0 and refuted.search_unseen_gain > 0
+    assert runner_preset("refuted-objects") == RunnerConfig(refuted_object_separation_m=0.4)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
@@ -818,6 +819,34 @@ def test_a_refuted_best_place_starts_the_search_again_after_refuted_candidates_l
     assert first[0].get("refuted") and "search" not in first[0], rec["visits"]
     assert searched and all(v["search"] == "unseen" for v in searched), rec["visits"]
     assert rec["goal_error_m"] is not None, rec["reason"]
+
+
+def test_a_refuted_best_place_turns_the_candidates_into_objects(monkeypatch):
+    """refuted_object_separation_m: after the look that refutes the memory's best place, the
+    plans rank objects (one cell each, none near an object already looked at), before it cells."""
+    from falh.localize import CoarseLocalizer
+    from scenarios.runner import EpisodeRunner, RunnerConfig
+
+    separations = []
+    plan = CoarseLocalizer.plan
+
+    def spying(self, *args, **kwargs):
+        separations.append(self.config.object_separation_m)
+        return plan(self, *args, **kwargs)
+
+    monkeypatch.setattr(CoarseLocalizer, "plan", spying)
+    monkeypatch.setattr(EpisodeRunner, "_refutes", lambda self, visit, cand, best: True)
+    spec = dict(TINY, events=[], queries=[{"text": "green", "target": {"category": "lemon"}, "time_limit_s": 200.0}])
+    config = RunnerConfig(max_candidates_visited=3, look_within_m=0.0, close_look_m=0.0, refuted_object_separation_m=0.4)
+    (rec,) = EpisodeRunner(parse_scenario(spec), config).run().records
+    visits = rec["visits"]
+    assert visits[0].get("refuted") and not any(v.get("refuted") for v in visits[1:]), visits
+    assert separations[0] == 0.0 and separations[1:] and set(separations[1:]) == {0.4}, separations
+    points = [np.array(v["memory_xyz"]) for v in visits if "memory_xyz" in v]
+    assert len(points) == len(visits) >= 2, visits
+    assert all(np.linalg.norm(points[j] - points[i]) > 0.4 for i in range(len(points)) for j in range(i + 1, len(points)))
+    with pytest.raises(ScenarioError, match="refuted_object_separation_m"):
+        RunnerConfig(refuted_object_separation_m=0.0)
 
 
 def test_searching_again_stops_at_its_budget():
