@@ -186,7 +186,9 @@ class RunnerConfig:
     # None = off, the paper's cells throughout. Why: object candidates alone (FALH preset
     # object-candidates) looked at 2.36 distinct objects a query against 1.84 and gained relocated
     # targets (+3 -1 on tuning-b), but lost static ones (+0 -3) whose cells were confident views
-    # of one object; a refuted best place is where the target has likely moved (session 57).
+    # of one object; a refuted best place is where the target has likely moved. Off: with 0.4
+    # (preset refuted-objects), tuning-b 42 -> 40 of 50 (+1 -3); on the 13 queries a look
+    # refuted, all relocated targets, +1 -1 (session 57, docs/scenarios.md).
     refuted_object_separation_m: float | None = None
     # A look whose accepted goal lies on another object than the candidate's memory point counts
     # as a look at that object too (max_looks_per_object). Off: a look counts only for the
