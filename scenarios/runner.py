@@ -394,7 +394,9 @@ class RunnerConfig:
 # "refuted-search": the default with the search where the score rose, bounded to 60 s, begun
 # after three more candidates once a look refuted the memory's best place (session 54).
 # "refuted-objects": the default, with object candidates (0.4 m apart) once a look refuted the
-# memory's best place (session 57).
+# memory's best place (session 57). "default-search-changed": the default (close looks and the
+# squeezed last approach) with the search where the score rose, unbounded (session 57; session
+# 40 measured it beside close looks alone, before the squeeze).
 # "slots-and-duels": the default with the three options that no tuning-b screen found harmful
 # stacked (session 55): lifted goals count as looks and unviewable candidates free their slot (so
 # the eight candidates reach further down the memory's list), and a close-up that lifts nothing
@@ -430,6 +432,7 @@ RUNNER_PRESETS = {
     "slots-and-duels": lambda: RunnerConfig(lifted_goal_counts_as_look=True, unviewable_candidates_free=4, close_duel_margin=0.02),
     "refuted-search": lambda: RunnerConfig(**_SEARCH_CHANGED, search_unseen_budget_s=60.0, refuted_candidates_left=3),
     "refuted-objects": lambda: RunnerConfig(refuted_object_separation_m=0.4),
+    "default-search-changed": lambda: RunnerConfig(**_SEARCH_CHANGED),
 }
 
 

@@ -713,6 +713,7 @@ def test_runner_presets_are_named_configs():
     refuted = runner_preset("refuted-search")
     assert refuted.refuted_candidates_left == 3 and refuted.search_unseen_budget_s == 60.0 and refuted.search_unseen_gain > 0
     assert runner_preset("refuted-objects") == RunnerConfig(refuted_object_separation_m=0.4)
+    assert runner_preset("default-search-changed") == RunnerConfig(search_unseen_checks=4, search_unseen_gain=0.15)
     with pytest.raises(ScenarioError, match="unknown runner preset 'fast'"):
         runner_preset("fast")
 
