@@ -202,6 +202,7 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
     categories = sorted(PARAPHRASES)
     apartment_texts = {key: text_encoder.encode_texts([text(cat) for cat in categories]) for key, text in APARTMENT_QUERIES}
     pipeline_s, n_frames, n_masks = 0.0, 0, 0
+    misses: dict[str, int] = {}  # missed apartment name queries by what their best mask lies on
     for g, frames in enumerate(groups):
         best: dict[tuple[str, str], tuple[float, bool, bool]] = {}  # (key, category) -> apartment's best mask so far
         asked: set[str] = set()
@@ -255,15 +256,18 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
                 _apartment_best(best, result.masks, result.features, apartment_texts, categories, fr.objects, gt)
         for key, _ in APARTMENT_QUERIES:
             for cat in sorted(asked):
-                _, hit, hit_strict = best.get((key, cat), (0.0, False, False))
+                _, hit, hit_strict, kind = best.get((key, cat), (0.0, False, False, "no_mask"))
                 hits[key].append(hit)
                 hits[f"{key}_strict"].append(hit_strict)
+                if key == "apartment_top1" and not hit:
+                    misses[kind] = misses.get(kind, 0) + 1
         log(f"apartment {g + 1}/{len(groups)} done")
     out = {name: round(float(np.mean(v)), 4) if v else float("nan") for name, v in hits.items()}
     out["ap50"] = round(average_precision(scored, n_gt), 4)
     out["fps"] = round(n_frames / pipeline_s, 2) if pipeline_s else float("nan")
     out.update({"frames": n_frames, "gt_instances": n_gt, "masks_per_frame": round(n_masks / max(1, n_frames), 2),
                 "queries": {k: len(v) for k, v in hits.items() if not k.endswith("_strict")},
+                "apartment_misses": {k: misses.get(k, 0) for k in (*MISS_KINDS, "no_mask")},
                 "seeds": bench_seeds(cfg), "tuning_seeds": sorted(set(bench_seeds(cfg)) & set(TUNING_BENCH_SEEDS)),
                 "sensor_noise": cfg.sensor_noise,
                 "render_s": round(render_s, 1), "targets": TARGETS,
@@ -284,7 +288,29 @@ def _apartment_best(best: dict, masks: np.ndarray, features: np.ndarray, texts: 
                 continue
             answers = [gt[b] for b, (k, _, _) in objects.items() if k == cat]
             best[(key, cat)] = (float(scores[i, c]), any(_covers(masks[i], a, False) for a in answers),
-                                any(_covers(masks[i], a, True) for a in answers))
+                                any(_covers(masks[i], a, True) for a in answers), _winner_kind(masks[i], cat, objects, gt))
+
+
+# What holds the apartment's best mask for a name query it missed (`apartment_misses`): the
+# target, but under half of it ("target_part"); mostly one other object ("other_object", a
+# look-alike); or neither ("structure": walls, furniture, mixtures that cover no target). A mask
+# covering half the target is a hit however much else it holds. In the closed loop a part of the
+# target still lifts a goal at its place, the other two kinds do not.
+MISS_KINDS = ("target_part", "other_object", "structure")
+
+
+def _winner_kind(mask: np.ndarray, category: str, objects: dict, gt: dict) -> str:
+    """What the best mask for a query asking for `category` lies on (MISS_KINDS, or "target")."""
+    area = max(1, np.count_nonzero(mask))
+    overlap = {b: np.count_nonzero(mask & g) for b, g in gt.items()}
+    targets = [b for b in gt if objects[b][0] == category]
+    if any(_covers(mask, gt[b], False) for b in targets):
+        return "target"
+    if any(overlap[b] >= COVER * area for b in targets):
+        return "target_part"
+    if any(n >= COVER * area for n in overlap.values()):
+        return "other_object"
+    return "structure"
 
 
 def _reference_crop(frames: list[BenchFrame], f_idx: int, body: int) -> np.ndarray | None:

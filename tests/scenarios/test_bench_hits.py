@@ -77,11 +77,25 @@ def test_apartment_queries_rank_the_masks_of_every_frame_together():
     texts = {"apartment_top1": np.array([[1.0, 0.0]], np.float32)}  # "a mug" along feature axis 0
     best: dict = {}
     _apartment_best(best, mug[None], np.array([[0.5, 0.866]], np.float32), texts, ["mug"], {7: ("mug", "white", "a")}, {7: mug})
-    assert best[("apartment_top1", "mug")][1:] == (True, True)
+    assert best[("apartment_top1", "mug")][1:] == (True, True, "target")
     _apartment_best(best, can[None], np.array([[0.6, 0.8]], np.float32), texts, ["mug"], {8: ("can", "red", "a")}, {8: can})
-    assert best[("apartment_top1", "mug")] == (np.float32(0.6), False, False)
+    assert best[("apartment_top1", "mug")] == (np.float32(0.6), False, False, "other_object")
     _apartment_best(best, mug[None], np.array([[0.55, 0.835]], np.float32), texts, ["mug"], {7: ("mug", "white", "a")}, {7: mug})
     assert best[("apartment_top1", "mug")][1] is False  # a lower-scoring view of the mug changes nothing
+
+
+def test_a_missed_apartment_query_says_what_its_best_mask_lies_on():
+    """The kinds of miss, told apart by where the winning mask's pixels lie; a mask that covers
+    half the target is a hit, however much else it holds."""
+    from scenarios.bench_perception import _winner_kind
+
+    mug, can, shelf = _mask(5, 9, 5, 9), _mask(2, 8, 10, 16), _mask(0, 20, 0, 4)
+    objects, gt = {7: ("mug", "white", "a"), 8: ("can", "red", "a")}, {7: mug, 8: can}
+    assert _winner_kind(mug, "mug", objects, gt) == "target"
+    assert _winner_kind(_mask(5, 9, 5, 6), "mug", objects, gt) == "target_part"  # a quarter of the mug
+    assert _winner_kind(mug | shelf | _mask(9, 20, 4, 9), "mug", objects, gt) == "target"  # the mug on its shelf
+    assert _winner_kind(can, "mug", objects, gt) == "other_object"
+    assert _winner_kind(shelf, "mug", objects, gt) == "structure"
 
 
 def test_bench_frames_carry_a_noisy_detail_image_only_when_perception_asks():
