@@ -204,7 +204,7 @@ def run_retrieval_bench(cfg: BenchConfig = BenchConfig(), log=lambda msg: None, 
     pipeline_s, n_frames, n_masks = 0.0, 0, 0
     misses: dict[str, int] = {}  # missed apartment name queries by what their best mask lies on
     for g, frames in enumerate(groups):
-        best: dict[tuple[str, str], tuple[float, bool, bool]] = {}  # (key, category) -> apartment's best mask so far
+        best: dict[tuple[str, str], tuple[float, bool, bool, str]] = {}  # (key, category) -> apartment's best mask so far
         asked: set[str] = set()
         for f_idx, fr in enumerate(frames):
             frame = fr.view.frame(float(f_idx))

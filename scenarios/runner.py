@@ -869,7 +869,7 @@ class EpisodeRunner:
             self.thread.flush()
             pose = session.sense()
             plan = localizer.plan(encoded, FalhPose2D(pose.x, pose.y, pose.yaw), visited, checked, looked,
-                                       self._looked_scores, waits)
+                                  self._looked_scores, waits)
             passed_over(plan, waits)
             self._log_plan(encoded, plan)
             if verified and (not plan.candidates or max(v[2] for v in verified) >= max(c.score for c in plan.candidates)):
