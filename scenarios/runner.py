@@ -208,7 +208,8 @@ class RunnerConfig:
     # queries 31 % longer (session 39). With close looks, on the reported suites, see close_look_m:
     # a search that checks nothing explores on until the search ends, which overran the demo.
     # With the gain on today's default (preset default-search-changed, session 57): tuning-b
-    # 42 -> 46 of 50, relocated targets +5 -0, 5 of 8 checks on the target, queries 51 % longer.
+    # 42 -> 46 of 50, relocated targets +5 -0, 5 of 8 checks on the target, queries 51 % longer;
+    # dynamic 0.72 -> 0.82 (relocated 0.60 -> 0.80, +5 -0). Static suite and demo time unmeasured.
     search_unseen_checks: int = 0
     # A fresh cell is checked only when its best mask scores at least this much above the best
     # mask the memory held within localizer.look_radius_m of it when the query began: the
